@@ -1,0 +1,136 @@
+"""Command line: `python cli.py COMMAND --help`.  Thin: parse, call one function, print.
+
+Exit codes: 0 success, 2 bad input (one line on stderr), 1 internal failure.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+class BadInput(Exception):
+    pass
+
+
+def _fail(message: str) -> None:
+    raise BadInput(message)
+
+
+def _emit(args, result: dict, human: str) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(result))
+    else:
+        print(human)
+
+
+# -- commands -----------------------------------------------------------------------
+def cmd_tasks(args) -> None:
+    from scenes.rules import TASKS
+    rows = [{"name": t.name, "states": len(t.states()), "transitions": len(t.transitions()),
+             "cells": t.n_cells, "views": list(t.views)} for t in TASKS.values()]
+    human = "\n".join(f"{r['name']:18s} {r['states']:4d} states {r['transitions']:4d} transitions "
+                      f"{r['cells']} cells  views: {', '.join(r['views'])}" for r in rows)
+    _emit(args, {"tasks": rows}, human)
+
+
+def cmd_render(args) -> None:
+    from scenes.images import write_png
+    from scenes.rules import get_task
+    rules = get_task(args.task)
+    rules.check_state(args.state)
+    view = args.view or rules.views[0]
+    if view not in rules.views:
+        _fail(f"unknown view {view!r} for task {args.task}; views: {', '.join(rules.views)}")
+    if args.distractors < 0 or (args.distractors and args.task != "shelf_arrangement"):
+        _fail("--distractors must be 0 or more, and applies to shelf_arrangement only")
+    if not 32 <= args.size <= 1024:
+        _fail("--size must be between 32 and 1024 pixels")
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        _fail(f"--out {out} must end in .png")
+    if not out.parent.exists() or not out.parent.is_dir():
+        _fail(f"folder {out.parent} does not exist")
+    from scenes.observe import Renderer, render_seeded
+    rgb, factors = render_seeded(Renderer(args.task), args.state, view, args.seed, args.distractors, args.size)
+    try:
+        write_png(out, rgb, {"task": args.task, "state": args.state, "view": view, "seed": args.seed,
+                             "distractors": args.distractors, "factors": json.dumps(factors.to_dict())})
+    except PermissionError:
+        _fail(f"cannot write {out}: permission denied")
+    _emit(args, {"out": str(out), "task": args.task, "state": args.state, "view": view, "seed": args.seed},
+          f"wrote {out} ({args.task}, state {args.state}, view {view}, seed {args.seed})")
+
+
+def cmd_collect(args) -> None:
+    from learning.collect import DEFAULT_HOLDOUT, CollectConfig, collect
+    from scenes.rules import get_task
+    get_task(args.task)
+    config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
+                           different_views=args.different_views, pairs=args.pairs,
+                           holdout=DEFAULT_HOLDOUT[args.task] if args.holdout is None else args.holdout,
+                           distractors=args.distractors, seed=args.seed, size=args.size)
+    if args.workers < 1:
+        _fail("--workers must be at least 1")
+    summary = collect(config, args.out, workers=args.workers, resume=args.resume, progress=True)
+    lines = [f"{split}: {s['tuples']} tuples, rendered {s['images_rendered']} images at {s['images_per_s']:.1f} images/s"
+             for split, s in summary["splits"].items()]
+    _emit(args, {"out": str(args.out), **summary}, "\n".join(lines + [f"dataset in {args.out}"]))
+
+
+# -- parser -------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cli.py", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("tasks", help="the three tasks: states, transitions, cells, views")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(run=cmd_tasks)
+
+    s = sub.add_parser("render", help="render one observation of a state to a PNG")
+    s.add_argument("--task", required=True)
+    s.add_argument("--state", required=True, help="a 0/1 string, one character a cell")
+    s.add_argument("--view", help="camera (default: the task's first view)")
+    s.add_argument("--seed", type=int, default=0, help="draws every task-irrelevant factor")
+    s.add_argument("--distractors", type=int, default=0, help="shelf distractors that may appear (0-5)")
+    s.add_argument("--size", type=int, default=256, help="image side in pixels")
+    s.add_argument("--out", required=True, help="FILE.png")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(run=cmd_render)
+
+    s = sub.add_parser("collect", help="collect a train + holdout dataset of image pairs")
+    s.add_argument("--task", required=True)
+    s.add_argument("--views", required=True, help="comma-separated views; each observation takes one at random")
+    s.add_argument("--different-views", action="store_true", help="the two images of a tuple differ in view")
+    s.add_argument("--pairs", type=int, default=2500, help="training tuples (paper: 2500)")
+    s.add_argument("--holdout", type=int, default=None,
+                   help="holdout tuples (default as the paper: 334 box manipulation, 2500 shelf, 500 stacking)")
+    s.add_argument("--distractors", type=int, default=0)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--size", type=int, default=256)
+    s.add_argument("--workers", type=int, default=2, help="rendering processes, each with its own Drake world")
+    s.add_argument("--resume", action="store_true", help="continue a stopped collection in --out")
+    s.add_argument("--out", required=True, help="dataset folder (DIR/train, DIR/holdout)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(run=cmd_collect)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from learning.collect import BadInput as CollectBadInput
+    from scenes.rules import BadState
+    args = build_parser().parse_args(argv)
+    try:
+        args.run(args)
+    except (BadInput, CollectBadInput, BadState) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

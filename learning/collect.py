@@ -1,0 +1,286 @@
+"""Self-supervised dataset collection, as the paper's robot did it.
+
+From the current state the "robot" either performs a random legal action
+(an action pair) or swaps two objects (a similar pair: same state, a newly
+rendered observation with new task-irrelevant factors).  Observations are
+chained: the second image of one tuple is the first of the next, exactly as
+a camera records a robot that acts between two pictures.
+
+The whole episode (states, actions, views, per-image seeds) is planned up
+front from the seed; workers only render.  So the dataset is the same for any
+number of workers, and `--resume` continues it without losing or duplicating
+a tuple.
+"""
+from __future__ import annotations
+
+import json
+import os
+import resource
+import tempfile
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scenes.observe import DEFAULT_SIZE, FACTORS_OF_VARIATION
+from scenes.rules import BadState, get_task
+
+DATASET_VERSION = 1
+P_ACTION = 0.52              # the paper: 2500 tuples with ~1300 action pairs
+HOLDOUT_SEED_OFFSET = 1_000_003
+SPLITS = ("train", "holdout")
+DEFAULT_PAIRS = 2500
+DEFAULT_HOLDOUT = {"box_manipulation": 334, "box_stacking": 500, "shelf_arrangement": 2500}
+
+
+class BadInput(ValueError):
+    """Something the user asked for that cannot be done (one clear line)."""
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    task: str
+    views: tuple[str, ...]
+    different_views: bool = False
+    pairs: int = DEFAULT_PAIRS
+    holdout: int = 334
+    distractors: int = 0
+    seed: int = 0
+    size: int = DEFAULT_SIZE
+
+    def identity(self, split: str) -> dict:
+        """What must match for `--resume` to continue a split."""
+        d = asdict(self)
+        d["views"] = list(self.views)
+        d["tuples"] = self.pairs if split == "train" else self.holdout
+        d.pop("pairs"), d.pop("holdout")
+        d["seed"] = split_seed(self.seed, split)
+        return d
+
+
+@dataclass(frozen=True)
+class Observation:
+    index: int
+    state: str
+    view: str
+    seed: int
+
+    @property
+    def path(self) -> str:
+        return f"images/{self.index:06d}.png"
+
+
+def split_seed(seed: int, split: str) -> int:
+    return seed if split == "train" else seed + HOLDOUT_SEED_OFFSET
+
+
+def validate(config: CollectConfig) -> None:
+    rules = get_task(config.task)
+    if not config.views:
+        raise BadInput("--views needs at least one view")
+    for view in config.views:
+        if view not in rules.views:
+            raise BadInput(f"unknown view {view!r} for task {config.task}; views: {', '.join(rules.views)}")
+    if len(set(config.views)) != len(config.views):
+        raise BadInput("--views lists a view twice")
+    if config.different_views and len(config.views) < 2:
+        raise BadInput("--different-views needs at least two --views")
+    if config.pairs < 1 or config.holdout < 0:
+        raise BadInput("--pairs must be at least 1 and --holdout at least 0")
+    if config.distractors < 0:
+        raise BadInput("--distractors must be 0 or more")
+    if config.distractors and config.task != "shelf_arrangement":
+        raise BadInput("--distractors applies to shelf_arrangement only")
+    if not 32 <= config.size <= 1024:
+        raise BadInput("--size must be between 32 and 1024 pixels")
+
+
+def plan_episode(config: CollectConfig, n_tuples: int, seed: int) -> tuple[list[Observation], list[dict]]:
+    """The chained observations and the tuples (pairs.jsonl lines) of one split."""
+    rules = get_task(config.task)
+    rng = np.random.default_rng(seed)
+    states = rules.states()
+    state = states[int(rng.integers(len(states)))]
+
+    def next_view(previous: str | None) -> str:
+        choices = [v for v in config.views if not (config.different_views and v == previous)]
+        return choices[int(rng.integers(len(choices)))]
+
+    def image_seed(index: int) -> int:
+        return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+    obs = [Observation(0, state, next_view(None), image_seed(0))]
+    tuples = []
+    for t in range(n_tuples):
+        if rng.uniform() < P_ACTION:
+            legal = rules.legal_actions(state)
+            action = legal[int(rng.integers(len(legal)))]
+            new_state, s = rules.apply(state, action), 0
+        else:
+            action, new_state, s = None, state, 1
+        o_i = obs[-1]
+        o_j = Observation(t + 1, new_state, next_view(o_i.view), image_seed(t + 1))
+        obs.append(o_j)
+        tuples.append({"i": o_i.path, "j": o_j.path, "s": s, "state_i": o_i.state, "state_j": o_j.state,
+                       "action": action.as_dict() if action else None, "view_i": o_i.view, "view_j": o_j.view})
+        state = new_state
+    return obs, tuples
+
+
+# -- workers ------------------------------------------------------------------------
+_RENDERER = None
+
+
+def _init_worker(task: str, single_thread: bool) -> None:
+    global _RENDERER
+    if single_thread:
+        os.environ["LP_NUM_THREADS"] = "0"    # Mesa's llvmpipe: one core per worker process
+    from scenes.observe import Renderer
+    _RENDERER = Renderer(task)
+
+
+def _render_one(job) -> tuple[int, int, int]:
+    """Render and write one observation; returns (index, pid, peak RSS in kB)."""
+    from scenes.images import write_png
+    from scenes.observe import sample_factors
+    obs, out_dir, task, distractors, size = job
+    path = Path(out_dir) / obs.path
+    if not path.exists():        # written atomically: an existing file is complete
+        factors = sample_factors(task, obs.state, obs.view, np.random.default_rng(obs.seed), distractors)
+        rgb = _RENDERER.render(obs.state, factors, size)
+        write_png(path, rgb, {"task": task, "state": obs.state, "view": obs.view, "seed": obs.seed,
+                              "distractors": distractors})
+    return obs.index, os.getpid(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+# -- files --------------------------------------------------------------------------
+def _write_json_atomic(path: Path, data: dict) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def read_meta(split_dir: Path) -> dict | None:
+    meta = split_dir / "meta.json"
+    if not meta.exists():
+        return None
+    try:
+        return json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError):
+        raise BadInput(f"{meta} is not a readable dataset meta.json") from None
+
+
+def _complete_lines(pairs_path: Path) -> list[dict]:
+    """The tuples already written; a partial last line (killed mid-write) is cut off."""
+    if not pairs_path.exists():
+        return []
+    raw = pairs_path.read_bytes()
+    end = raw.rfind(b"\n") + 1
+    if end < len(raw):
+        with open(pairs_path, "r+b") as f:
+            f.truncate(end)
+    return [json.loads(line) for line in raw[:end].decode().splitlines() if line.strip()]
+
+
+def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
+    """Refuse an output folder we would clobber or cannot write, before writing anything."""
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out} exists and is not a folder")
+    for split in SPLITS:
+        meta = read_meta(out / split)
+        if meta is None:
+            continue
+        if not resume:
+            raise BadInput(f"{out / split} already holds a dataset ({meta.get('task')}, seed {meta.get('seed')}); "
+                           "pass --resume to continue it or choose another --out")
+        mine = config.identity(split)
+        theirs = meta.get("identity", {})
+        diff = [k for k in mine if theirs.get(k) != mine[k]]
+        if diff:
+            raise BadInput(f"{out / split} holds a different dataset ({', '.join(f'{k}: {theirs.get(k)!r} vs {mine[k]!r}' for k in diff)}); "
+                           "choose another --out")
+    if out.exists() and not resume and any(out.iterdir()):
+        raise BadInput(f"--out {out} exists and is not empty; choose another folder")
+    probe_dir = out
+    while not probe_dir.exists():
+        probe_dir = probe_dir.parent
+    if not os.access(probe_dir, os.W_OK | os.X_OK):
+        raise BadInput(f"cannot write to {probe_dir}: permission denied")
+
+
+def _meta(config: CollectConfig, split: str, tuples: list[dict], complete: bool) -> dict:
+    from scenes.world import light_rigs
+    n_action = sum(1 for t in tuples if t["s"] == 0)
+    return {
+        "version": DATASET_VERSION,
+        "task": config.task,
+        "split": split,
+        "views": list(config.views),
+        "different_views": config.different_views,
+        "seed": split_seed(config.seed, split),
+        "image_size": [config.size, config.size],
+        "distractors": config.distractors,
+        "p_action": P_ACTION,
+        "factors_of_variation": FACTORS_OF_VARIATION,
+        "light_rigs": light_rigs(),
+        "counts": {"tuples": len(tuples), "action_pairs": n_action, "similar_pairs": len(tuples) - n_action,
+                   "images": len(tuples) + 1 if tuples else 0},
+        "complete": complete,
+        "identity": config.identity(split),
+    }
+
+
+def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bool = False,
+            progress: bool = True) -> dict:
+    """Collect the train and holdout splits into `out`; returns a summary with throughput."""
+    import time
+
+    from tqdm import tqdm
+    validate(config)
+    out = Path(out)
+    check_output(out, config, resume)
+    summary = {"splits": {}, "workers": workers, "peak_worker_rss_mb": 0.0}
+    pool = None
+    if workers > 1:
+        import multiprocessing as mp
+        pool = mp.get_context("spawn").Pool(workers, _init_worker, (config.task, True))
+    else:
+        _init_worker(config.task, False)
+    try:
+        for split in SPLITS:
+            n = config.pairs if split == "train" else config.holdout
+            if n == 0:
+                continue
+            split_dir = out / split
+            (split_dir / "images").mkdir(parents=True, exist_ok=True)
+            obs, tuples = plan_episode(config, n, split_seed(config.seed, split))
+            pairs_path = split_dir / "pairs.jsonl"
+            done = _complete_lines(pairs_path)
+            if done != tuples[:len(done)]:
+                raise BadInput(f"{pairs_path} does not match the dataset these flags describe; choose another --out")
+            _write_json_atomic(split_dir / "meta.json", _meta(config, split, tuples[:len(done)], False))
+            todo = obs[len(done):]    # image len(done) closes the first missing tuple
+            jobs = [(o, str(split_dir), config.task, config.distractors, config.size) for o in todo]
+            t0 = time.perf_counter()
+            bar = tqdm(total=len(obs), initial=len(obs) - len(todo), desc=f"{config.task} {split}", unit="img",
+                       disable=not progress, dynamic_ncols=True)
+            results = pool.imap(_render_one, jobs, chunksize=4) if pool else map(_render_one, jobs)
+            with open(pairs_path, "a") as pairs_file:
+                for index, _pid, rss_kb in results:
+                    summary["peak_worker_rss_mb"] = max(summary["peak_worker_rss_mb"], rss_kb / 1024)
+                    if index - 1 >= len(done):    # image k closes tuple k-1
+                        pairs_file.write(json.dumps(tuples[index - 1]) + "\n")
+                        pairs_file.flush()
+                    bar.update(1)
+            bar.close()
+            elapsed = time.perf_counter() - t0
+            _write_json_atomic(split_dir / "meta.json", _meta(config, split, tuples, True))
+            summary["splits"][split] = {"tuples": len(tuples), "images_rendered": len(todo),
+                                        "seconds": elapsed, "images_per_s": len(todo) / elapsed if elapsed else 0.0}
+    finally:
+        if pool:
+            pool.close()
+            pool.join()
+    return summary

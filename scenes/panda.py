@@ -1,0 +1,106 @@
+"""The Franka Panda from the `example-robot-data` wheel, made readable by Drake.
+
+Drake 1.51 reads neither STL nor DAE, and Drake's own panda model needs a
+download we cannot make.  On first use we convert the wheel's meshes once
+(STL -> OBJ for collision, DAE -> glTF with embedded buffers for visuals)
+into a cache folder and write a URDF copy that points at them.
+"""
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
+FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
+# A rest pose that looks like a lab robot waiting over its table (hand down).
+REST_POSE = (0.0, -0.6, 0.0, -2.4, 0.0, 1.8, 0.785)
+FINGER_OPEN = 0.04  # metres per finger: the hand opens to 8 cm
+CONVERSION_VERSION = "11"
+VISUAL_KEEP = 0.25   # share of visual triangles kept
+
+
+def cache_root() -> Path:
+    base = os.environ.get("VTP_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "visual-tamp")
+    return Path(base)
+
+
+def source_dir() -> Path:
+    """The panda_description folder shipped inside the example-robot-data wheel."""
+    import sysconfig
+    for root in {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}:
+        d = Path(root) / "cmeel.prefix/share/example-robot-data/robots/panda_description"
+        if d.is_dir():
+            return d
+    raise FileNotFoundError("example-robot-data is not installed: pip install example-robot-data")
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def _convert_collision(stl: Path, out: Path) -> None:
+    import trimesh
+    mesh = trimesh.load(stl, force="mesh")
+    _atomic_write(out, mesh.export(file_type="obj").encode())
+
+
+def _convert_visual(dae: Path, out: Path) -> None:
+    import numpy as np
+    import trimesh
+    from trimesh.exchange.gltf import export_gltf
+    scene = trimesh.load(dae, force="scene")
+    # The DAE's ~134k triangles share no vertices.  Welding them and keeping a
+    # quarter looks the same at 256 px and renders several ms faster.
+    for name, mesh in list(scene.geometry.items()):
+        welded = trimesh.Trimesh(mesh.vertices, mesh.faces)     # process=True merges vertices
+        if len(welded.faces) > 800:
+            welded = welded.simplify_quadric_decimation(face_count=int(len(welded.faces) * VISUAL_KEEP))
+        material = getattr(mesh.visual, "material", None)
+        if material is not None:
+            welded.visual = trimesh.visual.TextureVisuals(material=material)
+        scene.geometry[name] = welded
+    # Drake reads glTF as Y-up; the DAE is Z-up.
+    scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+    files = export_gltf(scene, embed_buffers=True, include_normals=True)
+    _atomic_write(out, files["model.gltf"])
+
+
+@lru_cache(maxsize=None)
+def panda_urdf() -> Path:
+    """Path of the converted Panda URDF (arm + hand + fingers), converting on first use."""
+    src = source_dir()
+    out_dir = cache_root() / f"panda-v{CONVERSION_VERSION}"
+    urdf_out = out_dir / "panda.urdf"
+    if urdf_out.exists():
+        return urdf_out
+    text = (src / "urdf/panda.urdf").read_text()
+    for stl in sorted((src / "meshes/collision").glob("*.stl")):
+        target = out_dir / "collision" / (stl.stem + ".obj")
+        if not target.exists():
+            _convert_collision(stl, target)
+    for dae in sorted((src / "meshes/visual").glob("*.dae")):
+        target = out_dir / "visual" / (dae.stem + ".gltf")
+        if not target.exists():
+            _convert_visual(dae, target)
+    prefix = "package://example-robot-data/robots/panda_description/meshes/"
+    text = re.sub(re.escape(prefix) + r"collision/(\w+)\.stl", lambda m: str(out_dir / "collision" / (m[1] + ".obj")), text)
+    text = re.sub(re.escape(prefix) + r"visual/(\w+)\.dae", lambda m: str(out_dir / "visual" / (m[1] + ".gltf")), text)
+    text = re.sub(r"\s*<safety_controller[^>]*/>", "", text)  # Drake ignores it, loudly
+    if "package://" in text:
+        raise RuntimeError("panda URDF still references a package:// path after conversion")
+    _atomic_write(urdf_out, text.encode())  # written last: its presence means the cache is complete
+    return urdf_out
+
+
+def disabled_collision_pairs() -> list[tuple[str, str]]:
+    """The SRDF's disable_collisions pairs (link names), to apply as collision filters."""
+    text = (source_dir() / "srdf/panda.srdf").read_text()
+    return re.findall(r'<disable_collisions\s+link1="([^"]+)"\s+link2="([^"]+)"', text)

@@ -1,0 +1,98 @@
+"""Geometry of task objects, distractors and clutter, attached to Drake bodies.
+
+Each body's frame is at the centre of the object's base, so an object stands
+in a cell when its frame is at the cell's position.  Bowls and plates are
+revolved meshes generated once into the cache (no downloads); the rest are
+primitives.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from scenes.layout import ObjectSpec
+from scenes.panda import _atomic_write, cache_root
+
+SHAPES_VERSION = "1"
+
+
+def _revolved_obj(name: str, profile: list[tuple[float, float]]) -> Path:
+    """Revolve a closed (radius, z) profile about z and cache it as an OBJ with normals."""
+    key = "_".join(f"{r:.4f}-{z:.4f}" for r, z in profile)
+    digest = hashlib.sha1(key.encode()).hexdigest()[:10]
+    out = cache_root() / f"shapes-v{SHAPES_VERSION}" / f"{name}_{digest}.obj"
+    if not out.exists():
+        import trimesh
+        mesh = trimesh.creation.revolve(np.array(profile), sections=48)
+        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+    return out
+
+
+def bowl_mesh(rim_radius: float, height: float) -> Path:
+    t = 0.005
+    base = rim_radius * 0.45
+    return _revolved_obj("bowl", [(0.0, 0.0), (base, 0.0), (rim_radius, height), (rim_radius - t, height),
+                                  (base - t, t), (0.0, t)])
+
+
+def plate_mesh(radius: float, height: float) -> Path:
+    t = 0.004
+    return _revolved_obj("plate", [(0.0, 0.0), (radius * 0.6, 0.0), (radius, height), (radius - t, height),
+                                   (radius * 0.6 - t, t), (0.0, t)])
+
+
+@dataclass
+class Part:
+    shape: object               # a pydrake.geometry Shape
+    X_BG: object                # RigidTransform from the body frame
+    rgba: tuple | None          # None: collision only
+    collision: bool = True
+
+
+def shape_parts(spec: ObjectSpec) -> list[Part]:
+    """The primitives (or meshes) that make up one object, as Parts."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
+    from pydrake.math import RigidTransform
+
+    def at(z, x=0.0, y=0.0):
+        return RigidTransform([x, y, z])
+
+    c = spec.color
+    s = spec.size
+    if spec.kind in ("box", "book"):
+        return [Part(Box(*s), at(s[2] / 2), c)]
+    if spec.kind == "can":
+        return [Part(Cylinder(s[0], s[1]), at(s[1] / 2), c)]
+    if spec.kind == "ball":
+        return [Part(Sphere(s[0]), at(s[0]), c)]
+    if spec.kind == "toy":
+        return [Part(Capsule(s[0], s[1]), at(s[1] / 2 + s[0]), c)]
+    if spec.kind == "bottle":
+        r, h = s
+        return [Part(Cylinder(r, 0.7 * h), at(0.35 * h), c),
+                Part(Cylinder(0.4 * r, 0.3 * h), at(0.85 * h), (0.9, 0.9, 0.9, 1.0))]
+    if spec.kind == "mug":
+        r, h = s
+        return [Part(Cylinder(r, h), at(h / 2), c),
+                Part(Box(0.012, 0.03, 0.6 * h), at(h / 2, x=r + 0.01), c)]
+    if spec.kind == "pot":
+        r, h = s
+        handle = (0.1, 0.1, 0.1, 1.0)
+        return [Part(Cylinder(r, h), at(h / 2), c),
+                Part(Box(0.03, 0.018, 0.012), at(0.85 * h, y=r + 0.012), handle),
+                Part(Box(0.03, 0.018, 0.012), at(0.85 * h, y=-r - 0.012), handle),
+                Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), handle)]
+    if spec.kind == "bowl":
+        path = str(bowl_mesh(*s))
+        return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]
+    if spec.kind == "plate":
+        path = str(plate_mesh(*s))
+        return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]
+    if spec.kind == "person":
+        r, h = s
+        return [Part(Capsule(r, h - 2 * r - 0.25), at((h - 0.25) / 2), c),
+                Part(Sphere(0.11), at(h - 0.11), (0.85, 0.7, 0.6, 1.0))]
+    raise ValueError(f"unknown object kind {spec.kind!r}")

@@ -1,0 +1,223 @@
+"""The one builder of each task's Drake world: Panda, table, cells, objects, lights.
+
+`build_world(task)` returns a `World` with the diagram, the plant and scene
+graph, and handles to what observations change: the task objects' and
+distractors' free bodies, the background clutter, the geometries whose
+colour varies, and one renderer per light rig.  Rendering, planning and
+simulation all start from this builder so that they agree about the world.
+"""
+from __future__ import annotations
+
+import colorsys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
+                           SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
+from scenes.panda import FINGER_OPEN, disabled_collision_pairs, panda_urdf
+from scenes.shapes import shape_parts
+
+N_LIGHT_RIGS = 6
+PALETTE_SIZE = 16
+PARKED_Z = -5.0     # where absent distractors and clutter wait, out of every camera's view
+
+
+def light_rigs(n: int = N_LIGHT_RIGS) -> list[dict]:
+    """Fixed lighting set-ups (key light + fill), the same in every process.
+
+    Drake fixes a renderer's lights when it is made, so each rig is its own
+    renderer; per image we pick a rig and vary exposure and white balance.
+    """
+    rng = np.random.default_rng(20221023)
+    rigs = []
+    for _ in range(n):
+        az = rng.uniform(0, 2 * np.pi)
+        el = rng.uniform(np.deg2rad(35), np.deg2rad(80))
+        direction = [-np.cos(el) * np.cos(az), -np.cos(el) * np.sin(az), -np.sin(el)]
+        warmth = rng.uniform(-1, 1)   # <0 cool daylight, >0 warm bulb
+        color = [1.0, 1.0 - 0.12 * max(warmth, 0) + 0.03 * min(warmth, 0), 1.0 - 0.25 * max(warmth, 0) - 0.1 * min(warmth, 0)]
+        rigs.append({"direction": [float(v) for v in direction], "color": [float(v) for v in np.clip(color, 0, 1)],
+                     "intensity": float(rng.uniform(0.7, 1.2)), "fill": float(rng.uniform(0.25, 0.5))})
+    return rigs
+
+
+@dataclass
+class World:
+    task: str
+    layout: Layout
+    diagram: object
+    plant: object
+    scene_graph: object
+    panda: object                                   # ModelInstanceIndex
+    objects: list = field(default_factory=list)     # bodies of the task objects, layout order
+    distractors: list = field(default_factory=list)
+    clutter: list = field(default_factory=list)
+    appearance: dict = field(default_factory=dict)  # "table"/"background" -> bodies, one per palette colour
+    renderers: list = field(default_factory=list)   # renderer names, one per light rig
+
+
+def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = ""):
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.multibody.tree import SpatialInertia, UnitInertia
+    # A solid cylinder-ish inertia is close enough for every kind at this scale.
+    r = max(spec.size[0], 0.02)
+    h = spec.size[-1] if len(spec.size) > 1 else 2 * r
+    body = plant.AddRigidBody(prefix + spec.name, instance, SpatialInertia(
+        spec.mass, [0, 0, h / 2], UnitInertia.SolidCylinder(r, h, [0, 0, 1]).ShiftFromCenterOfMass([0, 0, -h / 2])))
+    for n, part in enumerate(shape_parts(spec)):
+        if part.rgba is not None:
+            plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
+        if collision and part.collision:
+            plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}", CoulombFriction(1.0, 1.0))
+    return body
+
+
+def _add_static_box(plant, name, size, center, rgba, collision=True):
+    from pydrake.geometry import Box
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import CoulombFriction
+    X = RigidTransform(list(center))
+    gid = plant.RegisterVisualGeometry(plant.world_body(), X, Box(*size), name, list(rgba))
+    if collision:
+        plant.RegisterCollisionGeometry(plant.world_body(), X, Box(*size), name, CoulombFriction(1.0, 1.0))
+    return gid
+
+
+def _room_mesh() -> str:
+    """Floor and four walls as one mesh, so that one body gives the room its colour."""
+    from scenes.panda import _atomic_write, cache_root
+    out = cache_root() / "shapes-v1" / "room.obj"
+    if not out.exists():
+        import trimesh
+        (x0, x1), (y0, y1), h, t = ROOM["x"], ROOM["y"], ROOM["height"], 0.02
+        cx, cy, cz = (x0 + x1) / 2, (y0 + y1) / 2, FLOOR_Z + h / 2
+        slabs = [((x1 - x0, y1 - y0, t), (cx, cy, FLOOR_Z - t / 2)),
+                 ((x1 - x0, t, h), (cx, y0, cz)), ((x1 - x0, t, h), (cx, y1, cz)),
+                 ((t, y1 - y0, h), (x0, cy, cz)), ((t, y1 - y0, h), (x1, cy, cz))]
+        parts = [trimesh.creation.box(extents=e).apply_translation(c) for e, c in slabs]
+        room = trimesh.util.concatenate(parts)
+        room.unmerge_vertices()     # flat shading: every face keeps its own normal
+        _atomic_write(out, room.export(file_type="obj", include_normals=True).encode())
+    return str(out)
+
+
+def palette(kind: str, n: int = PALETTE_SIZE) -> list[tuple[float, float, float]]:
+    """Fixed colours for the table top or the room, the same in every process."""
+    rng = np.random.default_rng({"table": 7, "background": 11}[kind])
+    lo, hi, s_hi = {"table": (0.35, 0.9, 0.6), "background": (0.25, 0.95, 0.8)}[kind]
+    return [colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.05, s_hi), rng.uniform(lo, hi)) for _ in range(n)]
+
+
+def _add_room(plant, variants: bool) -> dict:
+    """Table top (collision always) and its look; with `variants`, one free body per palette colour.
+
+    Changing a geometry's perception colour costs ~4 ms (Drake re-registers it
+    with every renderer); moving a pre-coloured body costs microseconds.
+    """
+    from pydrake.geometry import Box, Mesh
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import CoulombFriction
+    from pydrake.multibody.tree import SpatialInertia
+    (x0, x1), (y0, y1), t = TABLE["x"], TABLE["y"], TABLE["thickness"]
+    top, X_top = Box(x1 - x0, y1 - y0, t), RigidTransform([(x0 + x1) / 2, (y0 + y1) / 2, -t / 2])
+    plant.RegisterCollisionGeometry(plant.world_body(), X_top, top, "table_top", CoulombFriction(1.0, 1.0))
+    if not variants:
+        plant.RegisterVisualGeometry(plant.world_body(), X_top, top, "table_top", [0.6, 0.45, 0.3, 1])
+        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_room_mesh()), "room", [0.7, 0.7, 0.72, 1])
+        return {}
+    bodies = {"table": [], "background": []}
+    inst = plant.AddModelInstance("appearance")
+    for kind, shape, X in (("table", top, X_top), ("background", Mesh(_room_mesh()), RigidTransform())):
+        for i, rgb in enumerate(palette(kind)):
+            body = plant.AddRigidBody(f"{kind}{i}", inst, SpatialInertia.SolidBoxWithMass(1.0, 0.1, 0.1, 0.1))
+            plant.RegisterVisualGeometry(body, X, shape, f"{kind}{i}", [*rgb, 1.0])
+            bodies[kind].append(body)
+    return bodies
+
+
+def _add_tiles(plant, layout: Layout):
+    for k, (x, y, _) in enumerate(layout.cells):
+        side = layout.cell_size_m - 0.01
+        _add_static_box(plant, f"tile{k}", (side, side, 0.003), (x, y, 0.0012), (0.82, 0.82, 0.8, 1), collision=False)
+
+
+def _add_shelves(plant, layout: Layout):
+    wood = (0.55, 0.38, 0.22, 1)
+    d, w, t = SA_SHELF_DEPTH, SA_UNIT_WIDTH, SA_BOARD_T
+    top = SA_BOARD_Z[-1]
+    for u, unit in enumerate(layout.shelves):
+        y = unit["y"]
+        for b, z in enumerate(SA_BOARD_Z):
+            _add_static_box(plant, f"shelf{u}_board{b}", (d, w, t), (SA_SHELF_CENTER_X, y, z - t / 2), wood)
+        for s, dy in enumerate((-w / 2, w / 2)):
+            _add_static_box(plant, f"shelf{u}_side{s}", (d, t, top), (SA_SHELF_CENTER_X, y + dy, top / 2), wood)
+        _add_static_box(plant, f"shelf{u}_back", (t, w, top), (SA_SHELF_CENTER_X + d / 2, y, top / 2), wood)
+
+
+def _apply_srdf_filters(plant, scene_graph, panda):
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+    manager = scene_graph.collision_filter_manager()
+    for a, b in disabled_collision_pairs():
+        if not (plant.HasBodyNamed(a, panda) and plant.HasBodyNamed(b, panda)):
+            continue
+        ga = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(a, panda))
+        gb = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(b, panda))
+        if ga and gb:
+            manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(ga), GeometrySet(gb)))
+
+
+def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_LIGHT_RIGS,
+                clutter: bool = True, distractors: bool = True) -> World:
+    """Build the task's diagram.  `light_rig_count=0` builds no renderer (planning, simulation)."""
+    from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, LightParameter, Rgba
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    layout = get_layout(task)
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    panda = Parser(plant).AddModels(str(panda_urdf()))[0]
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), RigidTransform())
+
+    appearance = _add_room(plant, variants=light_rig_count > 0)
+    if layout.tiles:
+        _add_tiles(plant, layout)
+    if layout.shelves:
+        _add_shelves(plant, layout)
+    objects_instance = plant.AddModelInstance("objects")
+    objects = [_add_free_object(plant, objects_instance, spec, collision=True) for spec in layout.objects]
+    distractor_bodies = []
+    if distractors and layout.distractors:
+        inst = plant.AddModelInstance("distractors")
+        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_") for spec in layout.distractors]
+    clutter_bodies = []
+    if clutter and any(c.clutter for c in layout.cameras.values()):
+        inst = plant.AddModelInstance("clutter")
+        clutter_bodies = [_add_free_object(plant, inst, spec, False, "clutter_") for spec in CLUTTER]
+    plant.Finalize()
+    _apply_srdf_filters(plant, scene_graph, panda)
+
+    renderers = []
+    for r, rig in enumerate(light_rigs(light_rig_count)):
+        params = RenderEngineVtkParams()
+        params.default_clear_color = [0.6, 0.6, 0.6]
+        params.lights = [
+            LightParameter(type="directional", frame="world", direction=rig["direction"],
+                           color=Rgba(*rig["color"], 1.0), intensity=rig["intensity"]),
+            LightParameter(type="directional", frame="camera", direction=[0, 0, 1], intensity=rig["fill"]),
+        ]
+        name = f"rig{r}"
+        scene_graph.AddRenderer(name, MakeRenderEngineVtk(params))
+        renderers.append(name)
+
+    q0 = np.zeros(plant.num_positions(panda))
+    q0[:7] = layout.rest_pose
+    q0[7:] = FINGER_OPEN
+    plant.SetDefaultPositions(panda, q0)
+    diagram = builder.Build()
+    return World(task, layout, diagram, plant, scene_graph, panda, objects, distractor_bodies,
+                 clutter_bodies, appearance, renderers)
+
