@@ -139,18 +139,19 @@ def _init_worker(task: str, single_thread: bool) -> None:
     _RENDERER = Renderer(task)
 
 
-def _render_one(job) -> tuple[int, int, int]:
-    """Render and write one observation; returns (index, pid, peak RSS in kB)."""
+def _render_one(job) -> tuple[int, bool, int]:
+    """Render and write one observation; returns (index, whether it rendered, peak RSS in kB)."""
     from scenes.images import write_png
     from scenes.observe import sample_factors
     obs, out_dir, task, distractors, size = job
     path = Path(out_dir) / obs.path
-    if not path.exists():        # written atomically: an existing file is complete
+    rendered = not path.exists()     # written atomically: an existing file is complete
+    if rendered:
         factors = sample_factors(task, obs.state, obs.view, np.random.default_rng(obs.seed), distractors)
         rgb = _RENDERER.render(obs.state, factors, size)
         write_png(path, rgb, {"task": task, "state": obs.state, "view": obs.view, "seed": obs.seed,
                               "distractors": distractors})
-    return obs.index, os.getpid(), resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return obs.index, rendered, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 
 
 # -- files --------------------------------------------------------------------------
@@ -206,8 +207,10 @@ def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
     probe_dir = out
     while not probe_dir.exists():
         probe_dir = probe_dir.parent
-    if not os.access(probe_dir, os.W_OK | os.X_OK):
-        raise BadInput(f"cannot write to {probe_dir}: permission denied")
+    try:    # root passes os.access everywhere, so really try to write
+        tempfile.TemporaryDirectory(dir=probe_dir).cleanup()
+    except OSError as e:
+        raise BadInput(f"cannot write to {out}: {e.strerror or e}") from None
 
 
 def _meta(config: CollectConfig, split: str, tuples: list[dict], complete: bool) -> dict:
@@ -267,8 +270,10 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             bar = tqdm(total=len(obs), initial=len(obs) - len(todo), desc=f"{config.task} {split}", unit="img",
                        disable=not progress, dynamic_ncols=True)
             results = pool.imap(_render_one, jobs, chunksize=4) if pool else map(_render_one, jobs)
+            n_rendered = 0
             with open(pairs_path, "a") as pairs_file:
-                for index, _pid, rss_kb in results:
+                for index, rendered, rss_kb in results:
+                    n_rendered += rendered
                     summary["peak_worker_rss_mb"] = max(summary["peak_worker_rss_mb"], rss_kb / 1024)
                     if index - 1 >= len(done):    # image k closes tuple k-1
                         pairs_file.write(json.dumps(tuples[index - 1]) + "\n")
@@ -277,8 +282,8 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             bar.close()
             elapsed = time.perf_counter() - t0
             _write_json_atomic(split_dir / "meta.json", _meta(config, split, tuples, True))
-            summary["splits"][split] = {"tuples": len(tuples), "images_rendered": len(todo),
-                                        "seconds": elapsed, "images_per_s": len(todo) / elapsed if elapsed else 0.0}
+            summary["splits"][split] = {"tuples": len(tuples), "images_rendered": n_rendered,
+                                        "seconds": elapsed, "images_per_s": n_rendered / elapsed if elapsed else 0.0}
     finally:
         if pool:
             pool.close()

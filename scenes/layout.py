@@ -164,3 +164,30 @@ ROOM = {"x": (-1.8, 2.8), "y": (-2.2, 2.2), "height": 3.5}   # floor and walls a
 
 def get_layout(task: str) -> Layout:
     return LAYOUTS[task]
+
+
+def cell_of(task: str, position, tolerance_m: float | None = None) -> int | None:
+    """The cell an object standing at `position` (its base centre) occupies, or None if between cells.
+
+    Tolerance: the planar noise, plus the left/right offset inside shelf slots,
+    plus 1 cm; the height must match the cell's resting height within 2 cm.
+    """
+    layout = LAYOUTS[task]
+    tol = tolerance_m if tolerance_m is not None else layout.position_noise_m * 1.5 + 0.01
+    p = np.asarray(position, float)
+    for k, c in enumerate(layout.cells):
+        dy = abs(p[1] - c[1])
+        if layout.shelves and k >= 4:
+            dy = abs(dy - layout.slot_side_offset_m)
+        if abs(p[0] - c[0]) <= tol and dy <= tol and abs(p[2] - c[2]) <= 0.02:
+            return k
+    return None
+
+
+def state_from_positions(task: str, positions) -> str | None:
+    """The state string for objects at `positions`, or None when one is between cells or two share one."""
+    cells = [cell_of(task, p) for p in positions]
+    if any(c is None for c in cells) or len(set(cells)) != len(cells):
+        return None
+    n = len(LAYOUTS[task].cells)
+    return "".join("1" if k in cells else "0" for k in range(n))

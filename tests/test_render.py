@@ -1,0 +1,83 @@
+"""Rendering: determinism, variation, object placement, PNG text chunks."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from scenes.images import read_png_text, read_rgb
+from scenes.layout import get_layout, state_from_positions
+from scenes.observe import object_poses, render_seeded, sample_factors
+from scenes.rules import get_task
+
+CASES = [("box_manipulation", "110100100", "top"), ("box_manipulation", "000011011", "side"),
+         ("box_stacking", "110100100", "front"), ("box_stacking", "111100000", "left"),
+         ("box_stacking", "011011000", "right"), ("shelf_arrangement", "10100110", "front")]
+
+
+@pytest.mark.parametrize("task,state,view", CASES)
+def test_same_seed_same_pixels_other_seed_other_image(renderers, task, state, view):
+    r = renderers(task)
+    a, _ = render_seeded(r, state, view, seed=5, distractors=5 if task == "shelf_arrangement" else 0, size=96)
+    b, _ = render_seeded(r, state, view, seed=6, distractors=5 if task == "shelf_arrangement" else 0, size=96)
+    render_seeded(r, get_task(task).states()[0], view, seed=99, size=96)   # something else in between
+    a2, _ = render_seeded(r, state, view, seed=5, distractors=5 if task == "shelf_arrangement" else 0, size=96)
+    assert a.shape == (96, 96, 3) and a.dtype == np.uint8
+    assert np.array_equal(a, a2)
+    assert np.abs(a.astype(int) - b.astype(int)).mean() > 4.0     # visibly different image of the same state
+    assert a.std() > 10                                             # not a blank frame
+
+
+def test_different_states_render_differently(renderers):
+    r = renderers("box_manipulation")
+    f = sample_factors("box_manipulation", "110100100", "top", np.random.default_rng(1))
+    a = r.render("110100100", f, 96)
+    f2 = sample_factors("box_manipulation", "000001111", "top", np.random.default_rng(1))
+    b = r.render("000001111", f2, 96)
+    assert np.abs(a.astype(int) - b.astype(int)).max() > 100
+
+
+@pytest.mark.parametrize("task", ["box_manipulation", "box_stacking", "shelf_arrangement"])
+def test_objects_stand_in_their_cells_and_identities_shuffle(task):
+    rules = get_task(task)
+    orders = set()
+    for seed, state in enumerate(rules.states()[:40]):
+        f = sample_factors(task, state, get_layout(task).cameras and list(get_layout(task).cameras)[0],
+                           np.random.default_rng(seed), distractors=5)
+        poses = object_poses(task, state, f)
+        assert len(poses) == 4 and len({obj for obj, _ in poses}) == 4
+        assert state_from_positions(task, [X.translation() for _, X in poses]) == state
+        orders.add(tuple(f.object_order))
+    assert len(orders) > 10
+
+
+def test_factors_vary_as_documented():
+    fs = [sample_factors("shelf_arrangement", "10100110", "front", np.random.default_rng(s), distractors=5)
+          for s in range(300)]
+    present = np.mean([d is not None for f in fs for d in f.distractors])
+    assert 0.7 < present < 0.9                                 # each distractor with p = 0.8
+    assert 0.03 < np.mean([f.blur_sigma > 0 for f in fs]) < 0.2
+    assert len({f.rig for f in fs}) > 3 and len({f.table for f in fs}) > 8
+    assert {s for f in fs for s in f.shelf_side if s} == {-1, 1}
+    side = [sample_factors("box_manipulation", "110100100", "side", np.random.default_rng(s)) for s in range(20)]
+    assert all(any(c is not None for c in f.clutter) for f in side)
+    top = sample_factors("box_manipulation", "110100100", "top", np.random.default_rng(0))
+    assert top.clutter == []
+
+
+def test_render_cli_writes_png_with_state_chunks(tmp_path):
+    out = tmp_path / "s.png"
+    r = run_cli("render", "--task", "box_stacking", "--state", "110100100", "--view", "left", "--seed", "3",
+                "--size", "80", "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["state"] == "110100100"
+    text = read_png_text(out)
+    assert (text["task"], text["state"], text["view"], text["seed"]) == ("box_stacking", "110100100", "left", "3")
+    assert read_rgb(out).shape == (80, 80, 3)
+
+
+def test_tasks_cli_json():
+    r = run_cli("tasks", "--json")
+    assert r.returncode == 0
+    rows = {t["name"]: t for t in json.loads(r.stdout)["tasks"]}
+    assert rows["shelf_arrangement"]["transitions"] == 320 and rows["box_stacking"]["views"] == ["front", "left", "right"]
