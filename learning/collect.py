@@ -248,7 +248,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     pool = None
     if workers > 1:
         import multiprocessing as mp
-        pool = mp.get_context("spawn").Pool(workers, _init_worker, (config.task, True))
+        pool = mp.get_context("spawn").Pool(workers, _init_worker, (config.task, os.environ.get("VTP_LP_SINGLE", "1") == "1"))
     else:
         _init_worker(config.task, False)
     try:

@@ -100,7 +100,7 @@ LAYOUTS: dict[str, Layout] = {
         yaw_noise_rad=np.deg2rad(10),
         objects=tuple(ObjectSpec(f"box{i}", "box", c, (BM_BOX,) * 3) for i, c in enumerate(BOX_COLORS)),
         cameras={
-            "top": Camera(eye=(0.52, 0.0, 1.05), target=(0.52, 0.0, 0.0), fov_y_deg=42),
+            "top": Camera(eye=(0.56, 0.0, 1.05), target=(0.56, 0.0, 0.0), fov_y_deg=33),
             "side": Camera(eye=(0.50, -0.80, 0.42), target=(0.52, 0.05, 0.02), fov_y_deg=45, clutter=True),
         },
         tiles=True,
@@ -113,9 +113,9 @@ LAYOUTS: dict[str, Layout] = {
         yaw_noise_rad=np.deg2rad(6),
         objects=tuple(ObjectSpec(f"box{i}", "box", c, (BS_BOX,) * 3) for i, c in enumerate(BOX_COLORS)),
         cameras={
-            "front": Camera(eye=(1.25, 0.0, 0.40), target=(0.55, 0.0, 0.08), fov_y_deg=38),
-            "left": Camera(eye=(1.10, 0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=38),
-            "right": Camera(eye=(1.10, -0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=38),
+            "front": Camera(eye=(1.35, 0.0, 0.42), target=(0.55, 0.0, 0.09), fov_y_deg=32),
+            "left": Camera(eye=(1.10, 0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
+            "right": Camera(eye=(1.10, -0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
         },
     ),
     "shelf_arrangement": Layout(

@@ -9,6 +9,7 @@ so the same seed always gives the same image.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -17,7 +18,6 @@ from scenes.rules import get_task
 from scenes.world import N_LIGHT_RIGS, PALETTE_SIZE, PARKED_Z, build_world
 
 DEFAULT_SIZE = 256
-SENSOR_NOISE = 3
 BLUR_PROBABILITY = 0.1
 DISTRACTOR_PROBABILITY = 0.8
 
@@ -35,7 +35,6 @@ FACTORS_OF_VARIATION = {
     "distractors": f"shelf task: each of K distractors present with p={DISTRACTOR_PROBABILITY} on a random shelf",
     "clutter": "box-manipulation side view: background objects (each present with p=0.8) and a person, moved per image",
     "blur": f"out of focus with p={BLUR_PROBABILITY}: Gaussian sigma U(1.0, 2.5) px",
-    "sensor_noise": f"uniform, +-{SENSOR_NOISE} grey levels per pixel and channel",
 }
 
 
@@ -55,7 +54,6 @@ class Factors:
     distractors: list           # per distractor: None (absent) or (x, y, z, yaw)
     clutter: list               # per clutter item: None (absent) or (x, y, yaw)
     blur_sigma: float
-    noise_seed: int
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -120,7 +118,6 @@ def sample_factors(task: str, state: str, view: str, rng: np.random.Generator, d
         distractors=distractor_poses,
         clutter=clutter,
         blur_sigma=blur,
-        noise_seed=int(rng.integers(2**31)),
     )
 
 
@@ -150,7 +147,9 @@ def object_poses(task: str, state: str, factors: Factors) -> list:
     return poses
 
 
+@lru_cache(maxsize=None)
 def _parked(i: int):
+    """Out of every camera's view: outside the room, below its floor."""
     from pydrake.math import RigidTransform
     return RigidTransform([10.0 + i, 10.0, PARKED_Z])
 
@@ -222,15 +221,17 @@ class Renderer:
 
 
 def postprocess(rgb: np.ndarray, factors: Factors, size: int) -> np.ndarray:
-    """What the camera adds: exposure, white balance, focus blur, sensor noise."""
+    """What the camera adds: exposure, white balance, focus blur.
+
+    No sensor noise: it made every PNG 9x larger and 3x slower to write.
+    """
     import cv2
-    levels = np.arange(256, dtype=np.float32)
     gains = factors.exposure * np.asarray(factors.white_balance, np.float32)
-    rgb = np.dstack([cv2.LUT(rgb[:, :, c], np.clip(levels * g, 0, 255).astype(np.uint8)) for c, g in enumerate(gains)])
+    table = np.clip(np.arange(256, dtype=np.float32)[:, None] * gains[None, :], 0, 255).astype(np.uint8)
+    rgb = cv2.LUT(rgb, table.reshape(1, 256, 3))     # one pass over the image for all three channels
     if factors.blur_sigma > 0:
         rgb = cv2.GaussianBlur(rgb, (0, 0), factors.blur_sigma * size / DEFAULT_SIZE)
-    noise = np.random.default_rng(factors.noise_seed).integers(-SENSOR_NOISE, SENSOR_NOISE + 1, rgb.shape, dtype=np.int16)
-    return np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+    return rgb
 
 
 def render_seeded(renderer: Renderer, state: str, view: str, seed: int, distractors: int = 0,

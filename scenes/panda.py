@@ -18,8 +18,8 @@ FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 # A rest pose that looks like a lab robot waiting over its table (hand down).
 REST_POSE = (0.0, -0.6, 0.0, -2.4, 0.0, 1.8, 0.785)
 FINGER_OPEN = 0.04  # metres per finger: the hand opens to 8 cm
-CONVERSION_VERSION = "11"
-VISUAL_KEEP = 0.25   # share of visual triangles kept
+CONVERSION_VERSION = "12"
+VISUAL_KEEP = 0.1   # share of visual triangles kept
 
 
 def cache_root() -> Path:

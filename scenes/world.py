@@ -18,7 +18,7 @@ from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CE
 from scenes.panda import FINGER_OPEN, disabled_collision_pairs, panda_urdf
 from scenes.shapes import shape_parts
 
-N_LIGHT_RIGS = 6
+N_LIGHT_RIGS = 4   # each rig is a renderer, and every renderer costs ~2 ms of pose updates a frame
 PALETTE_SIZE = 16
 PARKED_Z = -5.0     # where absent distractors and clutter wait, out of every camera's view
 
@@ -87,12 +87,18 @@ def _add_static_box(plant, name, size, center, rgba, collision=True):
 def _room_mesh() -> str:
     """Floor and four walls as one mesh, so that one body gives the room its colour."""
     from scenes.panda import _atomic_write, cache_root
-    out = cache_root() / "shapes-v1" / "room.obj"
+    out = cache_root() / "shapes-v1" / "room-v2.obj"
     if not out.exists():
         import trimesh
         (x0, x1), (y0, y1), h, t = ROOM["x"], ROOM["y"], ROOM["height"], 0.02
         cx, cy, cz = (x0 + x1) / 2, (y0 + y1) / 2, FLOOR_Z + h / 2
-        slabs = [((x1 - x0, y1 - y0, t), (cx, cy, FLOOR_Z - t / 2)),
+        # The floor has a hole under the table: every camera looks down on the
+        # table, and hidden surfaces still cost software rendering ~1 ms each.
+        (tx0, tx1), (ty0, ty1) = TABLE["x"], TABLE["y"]
+        fz = FLOOR_Z - t / 2
+        slabs = [((tx0 - x0, y1 - y0, t), ((x0 + tx0) / 2, cy, fz)), ((x1 - tx1, y1 - y0, t), ((tx1 + x1) / 2, cy, fz)),
+                 ((tx1 - tx0, ty0 - y0, t), ((tx0 + tx1) / 2, (y0 + ty0) / 2, fz)),
+                 ((tx1 - tx0, y1 - ty1, t), ((tx0 + tx1) / 2, (ty1 + y1) / 2, fz)),
                  ((x1 - x0, t, h), (cx, y0, cz)), ((x1 - x0, t, h), (cx, y1, cz)),
                  ((t, y1 - y0, h), (x0, cy, cz)), ((t, y1 - y0, h), (x1, cy, cz))]
         parts = [trimesh.creation.box(extents=e).apply_translation(c) for e, c in slabs]
