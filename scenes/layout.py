@@ -130,7 +130,7 @@ LAYOUTS: dict[str, Layout] = {
             ObjectSpec("mug", "mug", (0.8, 0.2, 0.15, 1.0), (0.032, 0.085)),        # radius, height
             ObjectSpec("plate", "plate", (0.95, 0.95, 0.97, 1.0), (0.065, 0.018)),  # radius, height
         ),
-        cameras={"front": Camera(eye=(-0.05, -0.55, 0.85), target=(0.62, 0.0, 0.22), fov_y_deg=55)},
+        cameras={"front": Camera(eye=(-0.05, -0.6, 0.88), target=(0.62, 0.0, 0.22), fov_y_deg=52)},
         shelves=tuple({"y": y} for y in SA_UNIT_Y),
         slot_side_offset_m=0.08,
         rest_pose=(1.35, -0.5, 0.0, -2.5, 0.0, 2.0, 0.785),   # swung aside, clear of the camera's view

@@ -18,7 +18,7 @@ FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
 # A rest pose that looks like a lab robot waiting over its table (hand down).
 REST_POSE = (0.0, -0.6, 0.0, -2.4, 0.0, 1.8, 0.785)
 FINGER_OPEN = 0.04  # metres per finger: the hand opens to 8 cm
-CONVERSION_VERSION = "12"
+CONVERSION_VERSION = "13"
 VISUAL_KEEP = 0.1   # share of visual triangles kept
 
 
@@ -53,20 +53,33 @@ def _convert_collision(stl: Path, out: Path) -> None:
 
 
 def _convert_visual(dae: Path, out: Path) -> None:
+    """DAE -> glTF with one welded, decimated mesh per material colour.
+
+    The DAE's ~134k triangles share no vertices and come in up to 17 parts a
+    link.  Software rendering pays per triangle and per drawn part, so we weld,
+    keep a tenth of the triangles (it looks the same at 256 px) and merge the
+    parts that share a colour.
+    """
     import numpy as np
     import trimesh
     from trimesh.exchange.gltf import export_gltf
-    scene = trimesh.load(dae, force="scene")
-    # The DAE's ~134k triangles share no vertices.  Welding them and keeping a
-    # quarter looks the same at 256 px and renders several ms faster.
-    for name, mesh in list(scene.geometry.items()):
-        welded = trimesh.Trimesh(mesh.vertices, mesh.faces)     # process=True merges vertices
-        if len(welded.faces) > 800:
-            welded = welded.simplify_quadric_decimation(face_count=int(len(welded.faces) * VISUAL_KEEP))
+    by_colour: dict[tuple, list] = {}
+    materials: dict[tuple, object] = {}
+    for mesh in trimesh.load(dae, force="scene").dump():     # parts in the link frame
         material = getattr(mesh.visual, "material", None)
-        if material is not None:
-            welded.visual = trimesh.visual.TextureVisuals(material=material)
-        scene.geometry[name] = welded
+        colour = tuple(np.round(getattr(material, "baseColorFactor", None) if material is not None and
+                                getattr(material, "baseColorFactor", None) is not None else [255, 255, 255, 255], 2))
+        by_colour.setdefault(colour, []).append(trimesh.Trimesh(mesh.vertices, mesh.faces))  # process=True welds
+        materials.setdefault(colour, material)
+    scene = trimesh.Scene()
+    for n, (colour, meshes) in enumerate(sorted(by_colour.items())):
+        merged = trimesh.util.concatenate(meshes)
+        merged.merge_vertices()
+        if len(merged.faces) > 800:
+            merged = merged.simplify_quadric_decimation(face_count=int(len(merged.faces) * VISUAL_KEEP))
+        if materials[colour] is not None:
+            merged.visual = trimesh.visual.TextureVisuals(material=materials[colour])
+        scene.add_geometry(merged, geom_name=f"part{n}")
     # Drake reads glTF as Y-up; the DAE is Z-up.
     scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
     files = export_gltf(scene, embed_buffers=True, include_normals=True)

@@ -16,7 +16,7 @@ import numpy as np
 from scenes.layout import ObjectSpec
 from scenes.panda import _atomic_write, cache_root
 
-SHAPES_VERSION = "1"
+SHAPES_VERSION = "3"
 
 
 def _revolved_obj(name: str, profile: list[tuple[float, float]]) -> Path:
@@ -96,3 +96,41 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
         return [Part(Capsule(r, h - 2 * r - 0.25), at((h - 0.25) / 2), c),
                 Part(Sphere(0.11), at(h - 0.11), (0.85, 0.7, 0.6, 1.0))]
     raise ValueError(f"unknown object kind {spec.kind!r}")
+
+
+def _trimesh_of(part: Part):
+    import trimesh
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+    g = part.shape
+    if isinstance(g, Box):
+        mesh = trimesh.creation.box(extents=[g.width(), g.depth(), g.height()])
+    elif isinstance(g, Cylinder):
+        mesh = trimesh.creation.cylinder(radius=g.radius(), height=g.length(), sections=32)
+    elif isinstance(g, Sphere):
+        mesh = trimesh.creation.uv_sphere(radius=g.radius(), count=[16, 16])
+    elif isinstance(g, Capsule):
+        mesh = trimesh.creation.capsule(height=g.length(), radius=g.radius(), count=[16, 16])
+    else:
+        raise TypeError(type(g))
+    return mesh.apply_transform(part.X_BG.GetAsMatrix4())
+
+
+def merged_visual(spec: ObjectSpec) -> Path | None:
+    """One coarse cached OBJ for an object's visual primitives, or None where Drake's shape is cheap.
+
+    Software rendering pays per drawn geometry; a pot of four primitives costs
+    four draw calls.  The merged mesh takes the object's colour.
+    """
+    parts = [p for p in shape_parts(spec) if p.rgba is not None]
+    if spec.kind in ("box", "book", "bowl", "plate"):
+        return None     # already one cheap shape
+    # Drake tessellates a Sphere or Cylinder finely (thousands of triangles);
+    # ours are coarse, which a 256 px camera cannot tell.
+    key = hashlib.sha1(repr((spec.kind, spec.size)).encode()).hexdigest()[:10]
+    out = cache_root() / f"shapes-v{SHAPES_VERSION}" / f"{spec.kind}_{key}.obj"
+    if not out.exists():
+        import trimesh
+        mesh = trimesh.util.concatenate([_trimesh_of(p) for p in parts])
+        mesh.unmerge_vertices()     # crisp rims: a cap's normal must not bleed into the side
+        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+    return out

@@ -16,10 +16,10 @@ import numpy as np
 from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
                            SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
 from scenes.panda import FINGER_OPEN, disabled_collision_pairs, panda_urdf
-from scenes.shapes import shape_parts
+from scenes.shapes import merged_visual, shape_parts
 
 N_LIGHT_RIGS = 4   # each rig is a renderer, and every renderer costs ~2 ms of pose updates a frame
-PALETTE_SIZE = 16
+PALETTE_SIZE = 8    # each parked colour still costs the renderer ~0.08 ms a frame
 PARKED_Z = -5.0     # where absent distractors and clutter wait, out of every camera's view
 
 
@@ -58,6 +58,8 @@ class World:
 
 
 def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = ""):
+    from pydrake.geometry import Mesh
+    from pydrake.math import RigidTransform
     from pydrake.multibody.plant import CoulombFriction
     from pydrake.multibody.tree import SpatialInertia, UnitInertia
     # A solid cylinder-ish inertia is close enough for every kind at this scale.
@@ -65,47 +67,60 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
     h = spec.size[-1] if len(spec.size) > 1 else 2 * r
     body = plant.AddRigidBody(prefix + spec.name, instance, SpatialInertia(
         spec.mass, [0, 0, h / 2], UnitInertia.SolidCylinder(r, h, [0, 0, 1]).ShiftFromCenterOfMass([0, 0, -h / 2])))
+    merged = merged_visual(spec)
+    if merged is not None:
+        plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(merged)), f"{spec.name}_v", spec.color)
     for n, part in enumerate(shape_parts(spec)):
-        if part.rgba is not None:
+        if part.rgba is not None and merged is None:
             plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
         if collision and part.collision:
             plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}", CoulombFriction(1.0, 1.0))
     return body
 
 
-def _add_static_box(plant, name, size, center, rgba, collision=True):
-    from pydrake.geometry import Box
+def _slabs_mesh(name: str, slabs: list[tuple[tuple, tuple]]) -> str:
+    """Boxes (size, centre) merged into one cached OBJ: one draw call instead of many.
+
+    Software rendering pays ~0.5 ms per visible geometry, so static scenery is
+    drawn as one mesh (its collision boxes stay separate).
+    """
+    import hashlib
+    from scenes.panda import _atomic_write, cache_root
+    key = hashlib.sha1(repr([(tuple(map(float, e)), tuple(map(float, c))) for e, c in slabs]).encode()).hexdigest()[:10]
+    out = cache_root() / "shapes-v1" / f"{name}_{key}.obj"
+    if not out.exists():
+        import trimesh
+        mesh = trimesh.util.concatenate([trimesh.creation.box(extents=e).apply_translation(c) for e, c in slabs])
+        mesh.unmerge_vertices()     # flat shading: every face keeps its own normal
+        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+    return str(out)
+
+
+def _add_static_boxes(plant, name: str, slabs, rgba, collision: bool = True) -> None:
+    from pydrake.geometry import Box, Mesh
     from pydrake.math import RigidTransform
     from pydrake.multibody.plant import CoulombFriction
-    X = RigidTransform(list(center))
-    gid = plant.RegisterVisualGeometry(plant.world_body(), X, Box(*size), name, list(rgba))
+    plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_slabs_mesh(name, slabs)), name, list(rgba))
     if collision:
-        plant.RegisterCollisionGeometry(plant.world_body(), X, Box(*size), name, CoulombFriction(1.0, 1.0))
-    return gid
+        for i, (size, centre) in enumerate(slabs):
+            plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(list(centre)), Box(*size),
+                                            f"{name}{i}", CoulombFriction(1.0, 1.0))
 
 
 def _room_mesh() -> str:
     """Floor and four walls as one mesh, so that one body gives the room its colour."""
-    from scenes.panda import _atomic_write, cache_root
-    out = cache_root() / "shapes-v1" / "room-v2.obj"
-    if not out.exists():
-        import trimesh
-        (x0, x1), (y0, y1), h, t = ROOM["x"], ROOM["y"], ROOM["height"], 0.02
-        cx, cy, cz = (x0 + x1) / 2, (y0 + y1) / 2, FLOOR_Z + h / 2
-        # The floor has a hole under the table: every camera looks down on the
-        # table, and hidden surfaces still cost software rendering ~1 ms each.
-        (tx0, tx1), (ty0, ty1) = TABLE["x"], TABLE["y"]
-        fz = FLOOR_Z - t / 2
-        slabs = [((tx0 - x0, y1 - y0, t), ((x0 + tx0) / 2, cy, fz)), ((x1 - tx1, y1 - y0, t), ((tx1 + x1) / 2, cy, fz)),
-                 ((tx1 - tx0, ty0 - y0, t), ((tx0 + tx1) / 2, (y0 + ty0) / 2, fz)),
-                 ((tx1 - tx0, y1 - ty1, t), ((tx0 + tx1) / 2, (ty1 + y1) / 2, fz)),
-                 ((x1 - x0, t, h), (cx, y0, cz)), ((x1 - x0, t, h), (cx, y1, cz)),
-                 ((t, y1 - y0, h), (x0, cy, cz)), ((t, y1 - y0, h), (x1, cy, cz))]
-        parts = [trimesh.creation.box(extents=e).apply_translation(c) for e, c in slabs]
-        room = trimesh.util.concatenate(parts)
-        room.unmerge_vertices()     # flat shading: every face keeps its own normal
-        _atomic_write(out, room.export(file_type="obj", include_normals=True).encode())
-    return str(out)
+    (x0, x1), (y0, y1), h, t = ROOM["x"], ROOM["y"], ROOM["height"], 0.02
+    cx, cy, cz = (x0 + x1) / 2, (y0 + y1) / 2, FLOOR_Z + h / 2
+    # The floor has a hole under the table: every camera looks down on the
+    # table, and hidden surfaces still cost software rendering ~1 ms each.
+    (tx0, tx1), (ty0, ty1) = TABLE["x"], TABLE["y"]
+    fz = FLOOR_Z - t / 2
+    return _slabs_mesh("room", [
+        ((tx0 - x0, y1 - y0, t), ((x0 + tx0) / 2, cy, fz)), ((x1 - tx1, y1 - y0, t), ((tx1 + x1) / 2, cy, fz)),
+        ((tx1 - tx0, ty0 - y0, t), ((tx0 + tx1) / 2, (y0 + ty0) / 2, fz)),
+        ((tx1 - tx0, y1 - ty1, t), ((tx0 + tx1) / 2, (ty1 + y1) / 2, fz)),
+        ((x1 - x0, t, h), (cx, y0, cz)), ((x1 - x0, t, h), (cx, y1, cz)),
+        ((t, y1 - y0, h), (x0, cy, cz)), ((t, y1 - y0, h), (x1, cy, cz))])
 
 
 def palette(kind: str, n: int = PALETTE_SIZE) -> list[tuple[float, float, float]]:
@@ -143,22 +158,21 @@ def _add_room(plant, variants: bool) -> dict:
 
 
 def _add_tiles(plant, layout: Layout):
-    for k, (x, y, _) in enumerate(layout.cells):
-        side = layout.cell_size_m - 0.01
-        _add_static_box(plant, f"tile{k}", (side, side, 0.003), (x, y, 0.0012), (0.82, 0.82, 0.8, 1), collision=False)
+    side = layout.cell_size_m - 0.01
+    _add_static_boxes(plant, "tiles", [((side, side, 0.003), (x, y, 0.0012)) for x, y, _ in layout.cells],
+                      (0.82, 0.82, 0.8, 1), collision=False)
 
 
 def _add_shelves(plant, layout: Layout):
-    wood = (0.55, 0.38, 0.22, 1)
     d, w, t = SA_SHELF_DEPTH, SA_UNIT_WIDTH, SA_BOARD_T
-    top = SA_BOARD_Z[-1]
-    for u, unit in enumerate(layout.shelves):
+    top, x = SA_BOARD_Z[-1], SA_SHELF_CENTER_X
+    slabs = []
+    for unit in layout.shelves:
         y = unit["y"]
-        for b, z in enumerate(SA_BOARD_Z):
-            _add_static_box(plant, f"shelf{u}_board{b}", (d, w, t), (SA_SHELF_CENTER_X, y, z - t / 2), wood)
-        for s, dy in enumerate((-w / 2, w / 2)):
-            _add_static_box(plant, f"shelf{u}_side{s}", (d, t, top), (SA_SHELF_CENTER_X, y + dy, top / 2), wood)
-        _add_static_box(plant, f"shelf{u}_back", (t, w, top), (SA_SHELF_CENTER_X + d / 2, y, top / 2), wood)
+        slabs += [((d, w, t), (x, y, z - t / 2)) for z in SA_BOARD_Z]                  # boards
+        slabs += [((d, t, top), (x, y + dy, top / 2)) for dy in (-w / 2, w / 2)]       # sides
+        slabs.append(((t, w, top), (x + d / 2, y, top / 2)))                            # back
+    _add_static_boxes(plant, "shelves", slabs, (0.55, 0.38, 0.22, 1))
 
 
 def _apply_srdf_filters(plant, scene_graph, panda):

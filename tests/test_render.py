@@ -9,6 +9,7 @@ from scenes.images import read_png_text, read_rgb
 from scenes.layout import get_layout, state_from_positions
 from scenes.observe import object_poses, render_seeded, sample_factors
 from scenes.rules import get_task
+from scenes.world import N_LIGHT_RIGS, PALETTE_SIZE
 
 CASES = [("box_manipulation", "110100100", "top"), ("box_manipulation", "000011011", "side"),
          ("box_stacking", "110100100", "front"), ("box_stacking", "111100000", "left"),
@@ -57,7 +58,7 @@ def test_factors_vary_as_documented():
     present = np.mean([d is not None for f in fs for d in f.distractors])
     assert 0.7 < present < 0.9                                 # each distractor with p = 0.8
     assert 0.03 < np.mean([f.blur_sigma > 0 for f in fs]) < 0.2
-    assert len({f.rig for f in fs}) > 3 and len({f.table for f in fs}) > 8
+    assert len({f.rig for f in fs}) == N_LIGHT_RIGS and len({f.table for f in fs}) == PALETTE_SIZE
     assert {s for f in fs for s in f.shelf_side if s} == {-1, 1}
     side = [sample_factors("box_manipulation", "110100100", "side", np.random.default_rng(s)) for s in range(20)]
     assert all(any(c is not None for c in f.clutter) for f in side)
