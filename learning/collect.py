@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from scenes.files import atomic_write_json
 from scenes.observe import DEFAULT_SIZE, FACTORS_OF_VARIATION
-from scenes.rules import BadState, get_task
+from scenes.rules import get_task
 
 DATASET_VERSION = 1
 P_ACTION = 0.52              # the paper: 2500 tuples with ~1300 action pairs
@@ -155,14 +156,6 @@ def _render_one(job) -> tuple[int, bool, int]:
 
 
 # -- files --------------------------------------------------------------------------
-def _write_json_atomic(path: Path, data: dict) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
-
-
 def read_meta(split_dir: Path) -> dict | None:
     meta = split_dir / "meta.json"
     if not meta.exists():
@@ -263,7 +256,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             done = _complete_lines(pairs_path)
             if done != tuples[:len(done)]:
                 raise BadInput(f"{pairs_path} does not match the dataset these flags describe; choose another --out")
-            _write_json_atomic(split_dir / "meta.json", _meta(config, split, tuples[:len(done)], False))
+            atomic_write_json(split_dir / "meta.json", _meta(config, split, tuples[:len(done)], False))
             todo = obs[len(done):]    # image len(done) closes the first missing tuple
             jobs = [(o, str(split_dir), config.task, config.distractors, config.size) for o in todo]
             t0 = time.perf_counter()
@@ -281,7 +274,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
                     bar.update(1)
             bar.close()
             elapsed = time.perf_counter() - t0
-            _write_json_atomic(split_dir / "meta.json", _meta(config, split, tuples, True))
+            atomic_write_json(split_dir / "meta.json", _meta(config, split, tuples, True))
             summary["splits"][split] = {"tuples": len(tuples), "images_rendered": n_rendered,
                                         "seconds": elapsed, "images_per_s": n_rendered / elapsed if elapsed else 0.0}
     finally:

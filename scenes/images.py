@@ -1,29 +1,23 @@
 """PNG files that carry what they show (task, state, view, seed) in text chunks."""
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from pathlib import Path
 
 import numpy as np
+
+from scenes.files import atomic_write
 
 
 def write_png(path: str | Path, rgb: np.ndarray, text: dict | None = None, compress_level: int = 1) -> None:
     """Write atomically: a reader sees either no file or the whole image."""
     from PIL import Image, PngImagePlugin
-    path = Path(path)
     info = PngImagePlugin.PngInfo()
     for key, value in (text or {}).items():
         info.add_text(str(key), str(value))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix="." + path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            Image.fromarray(rgb).save(f, format="PNG", pnginfo=info, compress_level=compress_level)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    buffer = io.BytesIO()
+    Image.fromarray(rgb).save(buffer, format="PNG", pnginfo=info, compress_level=compress_level)
+    atomic_write(path, buffer.getvalue())
 
 
 def read_png_text(path: str | Path) -> dict:

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from functools import lru_cache
 from pathlib import Path
+
+from scenes.files import atomic_write
 
 ARM_JOINTS = tuple(f"panda_joint{i}" for i in range(1, 8))
 FINGER_JOINTS = ("panda_finger_joint1", "panda_finger_joint2")
@@ -38,18 +39,10 @@ def source_dir() -> Path:
     raise FileNotFoundError("example-robot-data is not installed: pip install example-robot-data")
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    os.replace(tmp, path)
-
-
 def _convert_collision(stl: Path, out: Path) -> None:
     import trimesh
     mesh = trimesh.load(stl, force="mesh")
-    _atomic_write(out, mesh.export(file_type="obj").encode())
+    atomic_write(out, mesh.export(file_type="obj").encode())
 
 
 def _convert_visual(dae: Path, out: Path) -> None:
@@ -83,7 +76,7 @@ def _convert_visual(dae: Path, out: Path) -> None:
     # Drake reads glTF as Y-up; the DAE is Z-up.
     scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
     files = export_gltf(scene, embed_buffers=True, include_normals=True)
-    _atomic_write(out, files["model.gltf"])
+    atomic_write(out, files["model.gltf"])
 
 
 @lru_cache(maxsize=None)
@@ -109,7 +102,7 @@ def panda_urdf() -> Path:
     text = re.sub(r"\s*<safety_controller[^>]*/>", "", text)  # Drake ignores it, loudly
     if "package://" in text:
         raise RuntimeError("panda URDF still references a package:// path after conversion")
-    _atomic_write(urdf_out, text.encode())  # written last: its presence means the cache is complete
+    atomic_write(urdf_out, text.encode())  # written last: its presence means the cache is complete
     return urdf_out
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from scenes.layout import ObjectSpec
-from scenes.panda import _atomic_write, cache_root
+from scenes.files import atomic_write
+from scenes.panda import cache_root
 
 SHAPES_VERSION = "3"
 
@@ -27,7 +28,7 @@ def _revolved_obj(name: str, profile: list[tuple[float, float]]) -> Path:
     if not out.exists():
         import trimesh
         mesh = trimesh.creation.revolve(np.array(profile), sections=48)
-        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+        atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
     return out
 
 
@@ -132,5 +133,5 @@ def merged_visual(spec: ObjectSpec) -> Path | None:
         import trimesh
         mesh = trimesh.util.concatenate([_trimesh_of(p) for p in parts])
         mesh.unmerge_vertices()     # crisp rims: a cap's normal must not bleed into the side
-        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+        atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
     return out

@@ -15,7 +15,8 @@ import numpy as np
 
 from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
                            SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
-from scenes.panda import FINGER_OPEN, disabled_collision_pairs, panda_urdf
+from scenes.files import atomic_write
+from scenes.panda import FINGER_OPEN, cache_root, disabled_collision_pairs, panda_urdf
 from scenes.shapes import merged_visual, shape_parts
 
 N_LIGHT_RIGS = 4   # each rig is a renderer, and every renderer costs ~2 ms of pose updates a frame
@@ -85,14 +86,13 @@ def _slabs_mesh(name: str, slabs: list[tuple[tuple, tuple]]) -> str:
     drawn as one mesh (its collision boxes stay separate).
     """
     import hashlib
-    from scenes.panda import _atomic_write, cache_root
     key = hashlib.sha1(repr([(tuple(map(float, e)), tuple(map(float, c))) for e, c in slabs]).encode()).hexdigest()[:10]
     out = cache_root() / "shapes-v1" / f"{name}_{key}.obj"
     if not out.exists():
         import trimesh
         mesh = trimesh.util.concatenate([trimesh.creation.box(extents=e).apply_translation(c) for e, c in slabs])
         mesh.unmerge_vertices()     # flat shading: every face keeps its own normal
-        _atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
+        atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
     return str(out)
 
 
