@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -57,8 +59,8 @@ def cmd_render(args) -> None:
     try:
         write_png(out, rgb, {"task": args.task, "state": args.state, "view": view, "seed": args.seed,
                              "distractors": args.distractors, "factors": json.dumps(factors.to_dict())})
-    except PermissionError:
-        _fail(f"cannot write {out}: permission denied")
+    except OSError as e:
+        _fail(f"cannot write {out}: {e.strerror or e}")
     _emit(args, {"out": str(out), "task": args.task, "state": args.state, "view": view, "seed": args.seed},
           f"wrote {out} ({args.task}, state {args.state}, view {view}, seed {args.seed})")
 
@@ -117,10 +119,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     from learning.collect import BadInput as CollectBadInput
     from scenes.rules import BadState
     args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
         args.run(args)
     except (BadInput, CollectBadInput, BadState) as e:
@@ -129,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Exception as e:  # an internal failure: one line, the traceback on request
+        if os.environ.get("VTP_DEBUG"):
+            raise
+        print(f"internal error: {type(e).__name__}: {e} (set VTP_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -195,7 +195,7 @@ def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
         if diff:
             raise BadInput(f"{out / split} holds a different dataset ({', '.join(f'{k}: {theirs.get(k)!r} vs {mine[k]!r}' for k in diff)}); "
                            "choose another --out")
-    if out.exists() and not resume and any(out.iterdir()):
+    if out.exists() and not resume and any(p.name != ".collect.lock" for p in out.iterdir()):
         raise BadInput(f"--out {out} exists and is not empty; choose another folder")
     probe_dir = out
     while not probe_dir.exists():
@@ -204,6 +204,18 @@ def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
         tempfile.TemporaryDirectory(dir=probe_dir).cleanup()
     except OSError as e:
         raise BadInput(f"cannot write to {out}: {e.strerror or e}") from None
+
+
+def _lock(out: Path):
+    """Refuse a second collect writing into the same folder at the same time."""
+    import fcntl
+    handle = open(out / ".collect.lock", "w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise BadInput(f"another collect is writing into {out} right now; wait for it or stop it first") from None
+    return handle
 
 
 def _meta(config: CollectConfig, split: str, tuples: list[dict], complete: bool) -> dict:
@@ -237,6 +249,8 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     validate(config)
     out = Path(out)
     check_output(out, config, resume)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out)   # held until this process ends
     summary = {"splits": {}, "workers": workers, "peak_worker_rss_mb": 0.0}
     pool = None
     if workers > 1:
@@ -277,8 +291,12 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             atomic_write_json(split_dir / "meta.json", _meta(config, split, tuples, True))
             summary["splits"][split] = {"tuples": len(tuples), "images_rendered": n_rendered,
                                         "seconds": elapsed, "images_per_s": n_rendered / elapsed if elapsed else 0.0}
-    finally:
+    except BaseException:
         if pool:
-            pool.close()
-            pool.join()
+            pool.terminate()    # interrupted: what is on disk is complete, --resume continues it
+        raise
+    if pool:
+        pool.close()
+        pool.join()
+    lock.close()
     return summary

@@ -129,3 +129,16 @@ def test_render_bad_view_and_task(tmp_path):
     assert r.returncode == 2 and "unknown view" in r.stderr
     r = run_cli("render", "--task", "towers", "--state", "110100100", "--out", tmp_path / "x.png")
     assert r.returncode == 2 and "unknown task" in r.stderr
+
+
+def test_two_collects_never_write_one_folder(tmp_path):
+    from learning.collect import _lock
+    out = tmp_path / "busy"
+    out.mkdir()
+    held = _lock(out)
+    try:
+        with pytest.raises(BadInput, match="another collect"):
+            collect(CONFIG, out, workers=1, progress=False)
+    finally:
+        held.close()
+    assert not (out / "train").exists()
