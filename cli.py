@@ -81,10 +81,45 @@ def cmd_collect(args) -> None:
     _emit(args, {"out": str(args.out), **summary}, "\n".join(lines + [f"dataset in {args.out}"]))
 
 
+def cmd_train(args) -> None:
+    from learning.config import MODELS, TrainConfig
+    from learning.train import train_run
+    if args.model not in MODELS:
+        _fail(f"unknown model {args.model!r}; models: {', '.join(MODELS)}")
+    for name in ("epochs", "latent_dim", "image_size", "batch_size"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            _fail(f"--{name.replace('_', '-')} must be at least 1")
+    if args.augment < 0:
+        _fail("--augment must be 0 or more")
+    if args.device not in ("auto", "cpu", "cuda"):
+        _fail("--device must be auto, cpu or cuda")
+    if args.device == "cuda":
+        import torch
+        if not torch.cuda.is_available():
+            _fail("--device cuda: no CUDA device here")
+    cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
+                      **{k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha",
+                                                       "gamma", "d_m", "tau", "warmup", "stages", "channels",
+                                                       "base_channels") if getattr(args, k) is not None},
+                      latent_relu=not args.no_latent_relu)
+    summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
+    _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
+                         f"on {summary['training']} tuples ({summary['augmented']} augmented); run in {args.out}")
+
+
 # -- parser -------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line and exit 2 like every other bad input."""
+
+    def error(self, message):
+        print(f"error: {self.prog}: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="cli.py", description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="command", required=True)
+    p = _Parser(prog="cli.py", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     s = sub.add_parser("tasks", help="the three tasks: states, transitions, cells, views")
     s.add_argument("--json", action="store_true")
@@ -116,6 +151,33 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, help="dataset folder (DIR/train, DIR/holdout)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(run=cmd_collect)
+
+    s = sub.add_parser("train", help="train an encoder on a dataset; writes a run folder")
+    s.add_argument("--data", required=True, help="dataset folder (DIR or DIR/train)")
+    s.add_argument("--model", required=True, help="pca, ae, beta-vae, pc-ae, pc-vae, pc-siamese or ce-siamese")
+    s.add_argument("--augment", type=int, default=0, help="n random dissimilar tuples per similar pair (paper: 1)")
+    s.add_argument("--epochs", type=int, help="default 30 for the AE family (paper 500), 40 Siamese (paper 100)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+    s.add_argument("--out", required=True, help="run folder to write")
+    s.add_argument("--force", action="store_true", help="replace an existing run folder")
+    g = s.add_argument_group("hyperparameters (defaults and the paper's values: README, Learning)")
+    g.add_argument("--latent-dim", type=int, help="12")
+    g.add_argument("--image-size", type=int, help="input side in px: 64 (paper 256)")
+    g.add_argument("--batch-size", type=int, help="64")
+    g.add_argument("--lr", type=float, help="Adam learning rate, 1e-3")
+    g.add_argument("--beta", type=float, help="final beta of the VAEs, 2")
+    g.add_argument("--alpha", type=float, help="final PC weight of PC-AE, 100")
+    g.add_argument("--gamma", type=float, help="final PC weight of PC-VAE, 2500")
+    g.add_argument("--d-m", type=float, help="PC margin: PC-Siamese 0.5; PC-AE/PC-VAE measured from the plain model")
+    g.add_argument("--tau", type=float, help="NT-Xent temperature, 0.5")
+    g.add_argument("--warmup", type=float, help="share of epochs over which beta/alpha/gamma ramp from 0, 0.3")
+    g.add_argument("--stages", type=int, help="ResNet stages: 4 box tasks, 6 shelf")
+    g.add_argument("--base-channels", type=int, help="ResNet first-stage channels, 8")
+    g.add_argument("--channels", type=int, help="Siamese conv channels, 16")
+    g.add_argument("--no-latent-relu", action="store_true", help="drop the ReLU on the Siamese latent")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(run=cmd_train)
     return p
 
 
@@ -125,12 +187,14 @@ def _interrupt(signum, frame):
 
 def main(argv: list[str] | None = None) -> int:
     from learning.collect import BadInput as CollectBadInput
+    from learning.dataset import BadDataset
+    from learning.run import BadRun
     from scenes.rules import BadState
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
         args.run(args)
-    except (BadInput, CollectBadInput, BadState) as e:
+    except (BadInput, CollectBadInput, BadState, BadDataset, BadRun) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

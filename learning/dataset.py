@@ -1,0 +1,113 @@
+"""Reading a dataset that `collect` wrote, for training: images and tuples, never states.
+
+Ground-truth states sit in `pairs.jsonl` for evaluation only; this loader
+does not even parse them, so no model can learn from them by accident.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+
+class BadDataset(ValueError):
+    """A folder that is not (or not a complete) dataset; the message says why."""
+
+
+@dataclass
+class PairData:
+    """One split: unique images and the tuples between them (indices into `paths`)."""
+    root: Path
+    meta: dict
+    paths: list[str]
+    pairs: np.ndarray       # (M, 3) int64: index of o_i, index of o_j, s
+
+    @property
+    def n_action(self) -> int:
+        return int((self.pairs[:, 2] == 0).sum())
+
+
+def load_pairs(split_dir: str | Path) -> PairData:
+    root = Path(split_dir)
+    if not root.is_dir():
+        raise BadDataset(f"dataset {root} does not exist")
+    meta_path, pairs_path = root / "meta.json", root / "pairs.jsonl"
+    if not meta_path.exists() or not pairs_path.exists():
+        hint = " (pass DIR/train or DIR, not an image folder)" if (root / "train").exists() else ""
+        raise BadDataset(f"{root} is not a dataset: it has no meta.json and pairs.jsonl{hint}")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError:
+        raise BadDataset(f"{meta_path} is not valid JSON") from None
+    index: dict[str, int] = {}
+    rows = []
+    for n, line in enumerate(pairs_path.read_text().splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            t = json.loads(line)
+            i, j, s = t["i"], t["j"], int(t["s"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError):
+            raise BadDataset(f"{pairs_path}:{n} is not a tuple line") from None
+        if s not in (0, 1):
+            raise BadDataset(f"{pairs_path}:{n}: s must be 0 or 1")
+        rows.append((index.setdefault(i, len(index)), index.setdefault(j, len(index)), s))
+    if not rows:
+        raise BadDataset(f"dataset {root} is empty: pairs.jsonl has no tuples")
+    paths = list(index)
+    missing = [p for p in paths if not (root / p).exists()]
+    if missing:
+        raise BadDataset(f"dataset {root} is incomplete: {len(missing)} images are missing, e.g. {missing[0]}")
+    return PairData(root, meta, paths, np.asarray(rows, dtype=np.int64))
+
+
+def resolve_split(data: str | Path) -> Path:
+    """`--data DIR` may name the dataset folder (we take DIR/train) or a split."""
+    data = Path(data)
+    return data / "train" if (data / "train" / "meta.json").exists() else data
+
+
+def load_images(data: PairData, size: int, progress: bool = False) -> np.ndarray:
+    """All images, decoded and resized to size x size, as one uint8 array (N, size, size, 3)."""
+    import cv2
+    from tqdm import tqdm
+    out = np.empty((len(data.paths), size, size, 3), dtype=np.uint8)
+    expected = None
+    for k, rel in enumerate(tqdm(data.paths, desc="loading images", unit="img", disable=not progress)):
+        bgr = cv2.imread(str(data.root / rel), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise BadDataset(f"{data.root / rel} is not a readable image")
+        if expected is None:
+            expected = bgr.shape
+        elif bgr.shape != expected:
+            raise BadDataset(f"images of mixed sizes: {rel} is {bgr.shape[1]}x{bgr.shape[0]}, "
+                             f"the first was {expected[1]}x{expected[0]}")
+        if bgr.shape[:2] != (size, size):
+            bgr = cv2.resize(bgr, (size, size), interpolation=cv2.INTER_AREA)
+        out[k] = bgr[:, :, ::-1]
+    return out
+
+
+def training_tuples(pairs: np.ndarray, n_images: int, augment: int = 0, reverse: bool = True,
+                    seed: int = 0) -> np.ndarray:
+    """The tuples the encoder trains on: (i, j, s, augmented) rows.
+
+    As the paper: every action pair (o_i, o_j, 0) also adds (o_j, o_i, 0); with
+    `augment` n, every similar pair (o_i, o_j, 1) adds n tuples (o_i, o_k, 0)
+    with o_k drawn at random from the training observations.  Augmented rows
+    train the encoder only, never the roadmap (their flag is 1).
+    """
+    base = np.column_stack([pairs, np.zeros(len(pairs), dtype=np.int64)])
+    parts = [base]
+    if reverse:
+        actions = base[base[:, 2] == 0]
+        parts.append(actions[:, [1, 0, 2, 3]])
+    if augment:
+        rng = np.random.default_rng(seed)
+        similar = base[base[:, 2] == 1]
+        i = np.repeat(similar[:, 0], augment)
+        k = rng.integers(0, n_images, size=len(i))
+        parts.append(np.column_stack([i, k, np.zeros_like(i), np.ones_like(i)]))
+    return np.concatenate(parts)

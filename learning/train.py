@@ -1,0 +1,146 @@
+"""The one training loop every network shares, and encoding.
+
+Models differ only in their `loss` (see learning/models/*.py); batching,
+seeding, devices, progress and curves live here once.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from learning.config import AUTOENCODERS, SIAMESE, TrainConfig
+from learning.models.autoencoder import AutoEncoderModel, mean_action_distance
+from learning.models.pca import PCAModel
+from learning.models.siamese import SiameseModel
+
+
+def make_model(cfg: TrainConfig):
+    if cfg.model == "pca":
+        return PCAModel(cfg)
+    if cfg.model in AUTOENCODERS:
+        return AutoEncoderModel(cfg)
+    if cfg.model in SIAMESE:
+        return SiameseModel(cfg)
+    raise ValueError(f"unknown model {cfg.model!r}")
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device here")
+    return torch.device(name)
+
+
+def to_tensor(images: np.ndarray, device) -> torch.Tensor:
+    # contiguous NCHW: a permuted (channels-last) input crashed oneDNN convolutions with 8 channels
+    return torch.from_numpy(images).to(device).permute(0, 3, 1, 2).contiguous().float().div_(255.0)
+
+
+@torch.no_grad()
+def encode(model, images: np.ndarray, device=None, batch: int = 256) -> np.ndarray:
+    """(N, S, S, 3) uint8 -> (N, latent_dim) float32."""
+    if model.net is None:
+        return model.encode(images).astype(np.float32)
+    device = device or next(model.net.parameters()).device
+    model.net.eval()
+    out = [model.net.encode(to_tensor(images[k:k + batch], device)).cpu().numpy()
+           for k in range(0, len(images), batch)]
+    return np.concatenate(out).astype(np.float32)
+
+
+def seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+
+
+def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device, progress: bool = True) -> list[dict]:
+    """Train `model` on (i, j, s, augmented) tuples over `images`; returns one curve row per epoch."""
+    from tqdm import tqdm
+    seed_everything(cfg.seed)
+    if model.net is None:                                      # PCA: one closed-form fit
+        t0 = time.perf_counter()
+        info = model.fit(images)
+        return [{"epoch": 1, "loss": 1.0 - info["explained_variance_ratio"], "seconds": time.perf_counter() - t0}]
+    model.net.to(device)
+    optimiser = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
+    rng = np.random.default_rng(cfg.seed)
+    rows = model.select_tuples(tuples) if hasattr(model, "select_tuples") else tuples
+    if len(rows) == 0:
+        raise ValueError("the dataset has no tuples this model can learn from (CE-Siamese needs similar pairs)")
+    curves = []
+    bar = tqdm(range(cfg.epochs), desc=f"train {cfg.model}", unit="epoch", disable=not progress, dynamic_ncols=True)
+    for epoch in bar:
+        t0 = time.perf_counter()
+        model.on_epoch_start(epoch, lambda: mean_action_distance(encode(model, images, device), tuples))
+        model.net.train()
+        order = rng.permutation(len(rows))
+        sums: dict[str, float] = {}
+        n_batches = 0
+        for k in range(0, len(order), cfg.batch_size):
+            batch = rows[order[k:k + cfg.batch_size]]
+            if len(batch) < 2:
+                continue                     # BatchNorm and NT-Xent need two
+            x_i = to_tensor(images[batch[:, 0]], device)
+            x_j = to_tensor(images[batch[:, 1]], device)
+            s = torch.from_numpy(batch[:, 2]).to(device)
+            loss, parts = model.loss(x_i, x_j, s, epoch)
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            for name, value in {"loss": loss.item(), **parts}.items():
+                sums[name] = sums.get(name, 0.0) + value
+            n_batches += 1
+        row = {"epoch": epoch + 1, **{k: v / max(n_batches, 1) for k, v in sums.items()},
+               "seconds": time.perf_counter() - t0}
+        if getattr(model, "d_m", None) is not None:
+            row["d_m"] = model.d_m
+        curves.append(row)
+        bar.set_postfix(loss=f"{row.get('loss', float('nan')):.4g}")
+    model.net.cpu()
+    return curves
+
+
+def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progress: bool = True) -> dict:
+    """Dataset folder -> trained model -> complete run folder.  Returns a summary."""
+    from pathlib import Path
+
+    from learning.dataset import load_images, load_pairs, resolve_split, training_tuples
+    from learning.run import BadRun, write_run
+    if Path(out).exists() and not force:
+        raise BadRun(f"run folder {out} exists; pass --force to replace it")
+    split = resolve_split(data)
+    pairs = load_pairs(split)
+    cfg = cfg.resolved(pairs.meta.get("task", ""))
+    device = pick_device(cfg.device)
+    t0 = time.perf_counter()
+    images = load_images(pairs, cfg.image_size, progress=progress)
+    t_load = time.perf_counter() - t0
+    tuples = training_tuples(pairs.pairs, len(images), cfg.augment, reverse=True, seed=cfg.seed)
+    model = make_model(cfg)
+    t0 = time.perf_counter()
+    curves = fit(model, images, tuples, cfg, device, progress)
+    t_train = time.perf_counter() - t0
+    z = encode(model, images, device)
+    actions = _actions(split, len(pairs.pairs))
+    encodings = {"z": z, "images": np.array(pairs.paths), "pairs": pairs.pairs, "actions": actions}
+    extra = {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
+             "tuples": {"dataset": int(len(pairs.pairs)), "training": int(len(tuples)),
+                        "augmented": int(tuples[:, 3].sum())}}
+    write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra)
+    return {"run": str(out), "model": cfg.model, "epochs": cfg.epochs, "train_seconds": t_train,
+            "final_loss": curves[-1].get("loss"), **extra["tuples"]}
+
+
+def _actions(split, n: int) -> np.ndarray:
+    """(n, 2) pick/place of each tuple (-1 for similar pairs): what the robot did, for the roadmap's edges."""
+    import json
+    out = np.full((n, 2), -1, dtype=np.int64)
+    lines = [json.loads(line) for line in (split / "pairs.jsonl").read_text().splitlines() if line.strip()]
+    for k, t in enumerate(lines[:n]):
+        if t.get("action"):
+            out[k] = (t["action"]["pick"], t["action"]["place"])
+    return out
