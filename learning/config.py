@@ -74,6 +74,11 @@ class TrainConfig:
 
 
 def ramp(epoch: int, epochs: int, warmup: float) -> float:
-    """0 -> 1 linearly over the first `warmup` share of training (the LSR paper's schedule shape)."""
-    span = max(1.0, warmup * epochs)
-    return min(1.0, epoch / span)
+    """0 -> 1 linearly over the first `warmup` share of training (the LSR paper's schedule shape).
+
+    Epoch 0 of a ramp of k epochs gets 1/k, so the final value is reached at the
+    end of the ramp; `warmup` 0 gives the final value from the start.
+    """
+    if warmup <= 0:
+        return 1.0
+    return min(1.0, (epoch + 1) / max(1.0, warmup * epochs))

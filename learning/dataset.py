@@ -73,21 +73,33 @@ def load_images(data: PairData, size: int, progress: bool = False) -> np.ndarray
     """All images, decoded and resized to size x size, as one uint8 array (N, size, size, 3)."""
     import cv2
     from tqdm import tqdm
+    check_image_sizes(data)
     out = np.empty((len(data.paths), size, size, 3), dtype=np.uint8)
-    expected = None
     for k, rel in enumerate(tqdm(data.paths, desc="loading images", unit="img", disable=not progress)):
         bgr = cv2.imread(str(data.root / rel), cv2.IMREAD_COLOR)
         if bgr is None:
             raise BadDataset(f"{data.root / rel} is not a readable image")
-        if expected is None:
-            expected = bgr.shape
-        elif bgr.shape != expected:
-            raise BadDataset(f"images of mixed sizes: {rel} is {bgr.shape[1]}x{bgr.shape[0]}, "
-                             f"the first was {expected[1]}x{expected[0]}")
         if bgr.shape[:2] != (size, size):
             bgr = cv2.resize(bgr, (size, size), interpolation=cv2.INTER_AREA)
         out[k] = bgr[:, :, ::-1]
     return out
+
+
+def check_image_sizes(data: PairData) -> tuple[int, int]:
+    """All images one size (read from the PNG headers only, before any decoding)."""
+    from PIL import Image, UnidentifiedImageError
+    first = None
+    for rel in data.paths:
+        try:
+            with Image.open(data.root / rel) as im:
+                size = im.size
+        except (OSError, UnidentifiedImageError):
+            raise BadDataset(f"{data.root / rel} is not a readable image") from None
+        if first is None:
+            first = size
+        elif size != first:
+            raise BadDataset(f"images of mixed sizes: {rel} is {size[0]}x{size[1]}, the first was {first[0]}x{first[1]}")
+    return first
 
 
 def training_tuples(pairs: np.ndarray, n_images: int, augment: int = 0, reverse: bool = True,

@@ -1,0 +1,146 @@
+"""Encoders: every model trains, learns, saves and loads; data handling; bad input."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from learning.collect import CollectConfig, collect
+from learning.config import MODELS, TrainConfig
+from learning.dataset import BadDataset, load_images, load_pairs, training_tuples
+from learning.run import BadRun, load_run
+from learning.train import encode, fit, make_model, pick_device, train_run
+
+SIZE = 32     # tiny images keep CI fast; the code path is the one 64/256 px take
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("learn") / "bs"
+    collect(CollectConfig(task="box_stacking", views=("front",), pairs=40, holdout=0, seed=3, size=64), out,
+            workers=1, progress=False)
+    return out
+
+
+def _cfg(model, **kw):
+    return TrainConfig(model=model, image_size=SIZE, epochs=kw.pop("epochs", 1), batch_size=16, **kw)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_model_trains_and_round_trips(data, tmp_path, model):
+    run = tmp_path / model
+    summary = train_run(str(data), _cfg(model), str(run), progress=False)
+    assert summary["model"] == model
+    for name in ("config.json", "weights.safetensors", "meta.json", "curves.csv", "curves.png", "encodings.npz"):
+        assert (run / name).exists(), name
+    config = json.loads((run / "config.json").read_text())
+    assert config["hyperparameters"]["latent_dim"] == 12 and config["versions"]["torch"]
+    saved = np.load(run / "encodings.npz", allow_pickle=False)
+    assert saved["z"].shape == (41, 12) and saved["pairs"].shape == (40, 3)
+    loaded, _ = load_run(run)
+    images = load_images(load_pairs(data / "train"), SIZE)
+    assert np.array_equal(encode(loaded, images), saved["z"])        # save/load: identical encodings
+
+
+@pytest.mark.parametrize("model", ["ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese"])
+def test_loss_goes_down(data, model):
+    pairs = load_pairs(data / "train")
+    images = load_images(pairs, SIZE)
+    tuples = training_tuples(pairs.pairs, len(images))
+    # fixed loss weights from the start (no ramps) so that the loss is one function throughout
+    cfg = _cfg(model, epochs=6, warmup=0.0, d_m=2.0 if model != "ce-siamese" else None).resolved("box_stacking")
+    curves = fit(make_model(cfg), images, tuples, cfg, pick_device("cpu"), progress=False)
+    assert curves[-1]["loss"] < curves[0]["loss"]
+
+
+def test_reversal_and_augmentation_counts():
+    pairs = np.array([[0, 1, 0], [1, 1, 1], [1, 2, 0], [2, 3, 1], [3, 3, 1]])
+    plain = training_tuples(pairs, 4, augment=0)
+    assert len(plain) == 5 + 2                                      # each action pair reversed once
+    assert {tuple(r) for r in plain[5:, :3]} == {(1, 0, 0), (2, 1, 0)}
+    for n in (1, 3):
+        t = training_tuples(pairs, 4, augment=n, seed=1)
+        aug = t[t[:, 3] == 1]
+        assert len(aug) == 3 * n                                    # n per similar pair
+        assert (aug[:, 2] == 0).all()                               # dissimilar
+        assert sorted(aug[:, 0].tolist()) == sorted([1, 2, 3] * n)  # o_i of each similar pair
+        assert ((aug[:, 1] >= 0) & (aug[:, 1] < 4)).all()
+
+
+def test_same_seed_same_model_and_states_never_read(data, tmp_path):
+    a = train_run(str(data), _cfg("pc-siamese", epochs=2), str(tmp_path / "a"), progress=False)
+    scrambled = tmp_path / "scrambled"
+    shutil.copytree(data, scrambled)
+    lines = [json.loads(l) for l in (scrambled / "train" / "pairs.jsonl").read_text().splitlines()]
+    for t in lines:
+        t["state_i"] = t["state_j"] = "garbage"
+    (scrambled / "train" / "pairs.jsonl").write_text("".join(json.dumps(t) + "\n" for t in lines))
+    b = train_run(str(scrambled), _cfg("pc-siamese", epochs=2), str(tmp_path / "b"), progress=False)
+    za = np.load(tmp_path / "a" / "encodings.npz")["z"]
+    zb = np.load(tmp_path / "b" / "encodings.npz")["z"]
+    assert a["final_loss"] == b["final_loss"] and np.array_equal(za, zb)
+
+
+def test_pc_models_measure_d_m_from_the_plain_model(data, tmp_path):
+    train_run(str(data), _cfg("pc-ae", epochs=10), str(tmp_path / "r"), progress=False)
+    config = json.loads((tmp_path / "r" / "config.json").read_text())
+    d_m = config["model_state"]["d_m"]
+    assert d_m is not None and d_m > 0
+    rows = (tmp_path / "r" / "curves.csv").read_text().splitlines()
+    assert "pc" in rows[0]                                          # the PC loss did train
+
+
+def _train(*args):
+    return run_cli("train", "--image-size", SIZE, "--epochs", 1, *args)
+
+
+def test_train_bad_input_one_line_exit_2(data, tmp_path):
+    cases = [
+        (["--data", tmp_path / "missing", "--model", "pca"], "does not exist"),
+        (["--data", tmp_path, "--model", "pca"], "is not a dataset"),
+        (["--data", data, "--model", "resnet9000"], "unknown model"),
+        (["--data", data, "--model", "pca", "--epochs", "0"], "--epochs"),
+    ]
+    empty = tmp_path / "empty"
+    shutil.copytree(data / "train", empty)
+    (empty / "pairs.jsonl").write_text("")
+    cases.append((["--data", empty, "--model", "pca"], "is empty"))
+    mixed = tmp_path / "mixed"
+    shutil.copytree(data / "train", mixed)
+    import cv2
+    cv2.imwrite(str(mixed / "images" / "000005.png"), np.zeros((40, 50, 3), np.uint8))
+    cases.append((["--data", mixed, "--model", "pca"], "mixed sizes"))
+    for args, words in cases:
+        out = tmp_path / "run"
+        r = _train(*args, "--out", out)
+        assert r.returncode == 2, (args, r.stderr)
+        assert words in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not out.exists() and not list(tmp_path.glob(".run.partial*"))
+
+
+def test_existing_run_needs_force_and_tampering_is_caught(data, tmp_path):
+    out = tmp_path / "run"
+    assert _train("--data", data, "--model", "pca", "--out", out).returncode == 0
+    r = _train("--data", data, "--model", "pca", "--out", out)
+    assert r.returncode == 2 and "--force" in r.stderr
+    assert _train("--data", data, "--model", "pca", "--out", out, "--force").returncode == 0
+    weights = out / "weights.safetensors"
+    blob = bytearray(weights.read_bytes())
+    blob[-1] ^= 0xFF
+    weights.write_bytes(bytes(blob))
+    with pytest.raises(BadRun, match="SHA-256"):
+        load_run(out)
+    (out / "config.json").write_text(json.dumps({"model": "pca"}))
+    with pytest.raises(BadRun, match="not a run folder of ours"):
+        load_run(out)
+    with pytest.raises(BadRun, match="not a run folder of ours"):
+        load_run(data)
+
+
+def test_loader_never_parses_states(data):
+    pairs = load_pairs(data / "train")
+    assert pairs.pairs.shape[1] == 3 and not hasattr(pairs, "states")
+    with pytest.raises(BadDataset):
+        load_pairs(data)          # the dataset root is not a split
