@@ -102,7 +102,7 @@ def cmd_train(args) -> None:
                       **{k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha",
                                                        "gamma", "d_m", "tau", "warmup", "stages", "channels",
                                                        "base_channels") if getattr(args, k) is not None},
-                      latent_relu=not args.no_latent_relu)
+                      latent_relu=args.latent_relu)
     summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
                          f"on {summary['training']} tuples ({summary['augmented']} augmented); run in {args.out}")
@@ -170,12 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--alpha", type=float, help="final PC weight of PC-AE, 100")
     g.add_argument("--gamma", type=float, help="final PC weight of PC-VAE, 2500")
     g.add_argument("--d-m", type=float, help="PC margin: PC-Siamese 0.5; PC-AE/PC-VAE measured from the plain model")
-    g.add_argument("--tau", type=float, help="NT-Xent temperature, 0.5")
+    g.add_argument("--tau", type=float, help="NT-Xent temperature, 0.1")
     g.add_argument("--warmup", type=float, help="share of epochs over which beta/alpha/gamma ramp from 0, 0.3")
     g.add_argument("--stages", type=int, help="ResNet stages: 4 box tasks, 6 shelf")
     g.add_argument("--base-channels", type=int, help="ResNet first-stage channels, 8")
     g.add_argument("--channels", type=int, help="Siamese conv channels, 16")
-    g.add_argument("--no-latent-relu", action="store_true", help="drop the ReLU on the Siamese latent")
+    g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(run=cmd_train)
     return p

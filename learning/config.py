@@ -23,7 +23,8 @@ PAPER = {
     "alpha": (100.0, 100.0, "final weight of the PC loss in PC-AE"),
     "gamma": (2500.0, 2500.0, "final weight of the PC loss in PC-VAE"),
     "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance"),
-    "tau": (0.5, None, "NT-Xent temperature (not stated in the paper; SimCLR's value)"),
+    "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
+    "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
 }
 
 
@@ -48,8 +49,8 @@ class TrainConfig:
     d_m: float | None = None           # None: auto (PC-AE/PC-VAE: measured; PC-Siamese: 0.5)
     # Siamese family
     channels: int = 16
-    tau: float = 0.5
-    latent_relu: bool = True           # the paper's FC(x4, 12, relu)
+    tau: float = 0.1
+    latent_relu: bool = False          # the paper's FC(x4, 12, relu): --latent-relu (see PAPER)
     extra: dict = field(default_factory=dict)
 
     def resolved(self, task: str) -> "TrainConfig":

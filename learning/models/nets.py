@@ -83,11 +83,15 @@ class ResNetDecoder(nn.Module):
 class ShallowEncoder(nn.Module):
     """The paper's Siamese branch: MaxPool 2x2 -> Conv 4x4 ReLU -> Conv 4x4 ReLU -> MaxPool 7x7 -> FC 12 ReLU."""
 
-    def __init__(self, image_size: int, latent_dim: int = 12, channels: int = 16, latent_relu: bool = True):
+    def __init__(self, image_size: int, latent_dim: int = 12, channels: int = 16, latent_relu: bool = True,
+                 pool: int | None = None):
         super().__init__()
+        # The paper's 7x7 pool is for 256 px input (a 17x17 map before the FC); scaled with the
+        # input so that smaller images keep that spatial resolution (64 px: pool 2, 13x13).
+        pool = pool or max(1, round(7 * image_size / 256))
         self.body = nn.Sequential(
             nn.MaxPool2d(2), nn.Conv2d(3, channels, 4), nn.ReLU(),
-            nn.Conv2d(channels, channels, 4), nn.ReLU(), nn.MaxPool2d(7))
+            nn.Conv2d(channels, channels, 4), nn.ReLU(), nn.MaxPool2d(pool))
         with torch.no_grad():
             n = self.body(torch.zeros(1, 3, image_size, image_size)).numel()
         self.fc = nn.Linear(n, latent_dim)
