@@ -25,6 +25,8 @@ import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from encoder_quality import nn_state_accuracy  # noqa: E402
 
 
 def run_train(data, model, out, *extra):
@@ -50,30 +52,16 @@ def run_train(data, model, out, *extra):
     return json.loads(stdout), time.perf_counter() - t0, peak[0] / 2**20
 
 
-def states_of(split):
-    """image path -> ground-truth state (evaluation only)."""
-    out = {}
-    for line in (split / "pairs.jsonl").read_text().splitlines():
-        t = json.loads(line)
-        out[t["i"]], out[t["j"]] = t["state_i"], t["state_j"]
-    return out
-
-
 def nn_accuracy(run, data):
     """Share of holdout images whose nearest training encoding shows the same state."""
     from learning.dataset import load_images, load_pairs
     from learning.run import load_run
     from learning.train import encode
     model, config = load_run(run)
-    size = config["hyperparameters"]["image_size"]
-    train, hold = load_pairs(data / "train"), load_pairs(data / "holdout")
+    hold = load_pairs(data / "holdout")
     enc = np.load(Path(run) / "encodings.npz")
-    z_train, train_paths = enc["z"], list(enc["images"])
-    z_hold = encode(model, load_images(hold, size))
-    s_train, s_hold = states_of(data / "train"), states_of(data / "holdout")
-    d = ((z_hold[:, None, :] - z_train[None, :, :]) ** 2).sum(-1)
-    nearest = d.argmin(axis=1)
-    return float(np.mean([s_hold[p] == s_train[train_paths[k]] for p, k in zip(hold.paths, nearest)]))
+    z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
+    return nn_state_accuracy(enc["z"], list(enc["images"]), z_hold, hold.paths, data)
 
 
 def encode_speed(run, data, n=500):

@@ -49,6 +49,7 @@ class TrainConfig:
     d_m: float | None = None           # None: auto (PC-AE/PC-VAE: measured; PC-Siamese: 0.5)
     # Siamese family
     channels: int = 16
+    pool: int | None = None            # Siamese final max-pool; None: 7 x image_size / 256 (the paper's 7 at 256 px)
     tau: float = 0.1
     latent_relu: bool = False          # the paper's FC(x4, 12, relu): --latent-relu (see PAPER)
     extra: dict = field(default_factory=dict)

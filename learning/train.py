@@ -17,6 +17,8 @@ from learning.models.siamese import SiameseModel
 
 
 def make_model(cfg: TrainConfig):
+    """A fresh model, its weights initialised from `cfg.seed` (same seed, same model)."""
+    seed_everything(cfg.seed)
     if cfg.model == "pca":
         return PCAModel(cfg)
     if cfg.model in AUTOENCODERS:

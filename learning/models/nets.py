@@ -83,11 +83,12 @@ class ResNetDecoder(nn.Module):
 class ShallowEncoder(nn.Module):
     """The paper's Siamese branch: MaxPool 2x2 -> Conv 4x4 ReLU -> Conv 4x4 ReLU -> MaxPool 7x7 -> FC 12 ReLU."""
 
-    def __init__(self, image_size: int, latent_dim: int = 12, channels: int = 16, latent_relu: bool = True,
+    def __init__(self, image_size: int, latent_dim: int = 12, channels: int = 16, latent_relu: bool = False,
                  pool: int | None = None):
         super().__init__()
-        # The paper's 7x7 pool is for 256 px input (a 17x17 map before the FC); scaled with the
-        # input so that smaller images keep that spatial resolution (64 px: pool 2, 13x13).
+        # The paper's 7x7 pool is for 256 px input (a 17x17 map before the FC).  By default it is
+        # scaled with the input so that smaller images keep that spatial resolution (64 px: pool 2,
+        # 13x13); with 7x7 at 64 px PC-Siamese learnt almost nothing (README, Learning).
         pool = pool or max(1, round(7 * image_size / 256))
         self.body = nn.Sequential(
             nn.MaxPool2d(2), nn.Conv2d(3, channels, 4), nn.ReLU(),

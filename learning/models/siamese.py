@@ -15,7 +15,7 @@ from learning.models.nets import ShallowEncoder
 class SiameseModel:
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
-        self.net = ShallowEncoder(cfg.image_size, cfg.latent_dim, cfg.channels, cfg.latent_relu)
+        self.net = ShallowEncoder(cfg.image_size, cfg.latent_dim, cfg.channels, cfg.latent_relu, cfg.pool)
         self.net.encode = self.net.forward
         self.d_m = cfg.d_m
 
