@@ -101,11 +101,13 @@ def cmd_train(args) -> None:
     cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
                       **{k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha",
                                                        "gamma", "d_m", "tau", "warmup", "stages", "channels",
-                                                       "base_channels") if getattr(args, k) is not None},
+                                                       "base_channels", "min_cluster_size") if getattr(args, k) is not None},
                       latent_relu=args.latent_relu)
     summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
+    rm = summary["roadmap"]
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
-                         f"on {summary['training']} tuples ({summary['augmented']} augmented); run in {args.out}")
+                         f"on {summary['training']} tuples ({summary['augmented']} augmented); roadmap: {rm['nodes']} "
+                         f"nodes, {rm['edges']} edges, {rm['noise_share']:.0%} noise; run in {args.out}")
 
 
 # -- parser -------------------------------------------------------------------------
@@ -175,6 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--stages", type=int, help="ResNet stages: 4 box tasks, 6 shelf")
     g.add_argument("--base-channels", type=int, help="ResNet first-stage channels, 8")
     g.add_argument("--channels", type=int, help="Siamese conv channels, 16")
+    g.add_argument("--min-cluster-size", type=int, help="HDBSCAN m of the roadmap, 5 (paper: 5 sim, 2 real)")
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(run=cmd_train)

@@ -52,6 +52,7 @@ class TrainConfig:
     pool: int | None = None            # Siamese final max-pool; None: 7 x image_size / 256 (the paper's 7 at 256 px)
     tau: float = 0.1
     latent_relu: bool = False          # the paper's FC(x4, 12, relu): --latent-relu (see PAPER)
+    min_cluster_size: int = 5          # HDBSCAN m of the roadmap (paper: 5 in simulation, 2 real data)
     extra: dict = field(default_factory=dict)
 
     def resolved(self, task: str) -> "TrainConfig":

@@ -5,6 +5,7 @@
     RUN/meta.json            a copy of the training dataset's meta.json
     RUN/curves.csv, curves.png
     RUN/encodings.npz        z of every training image, the (non-augmented) tuples and their actions
+    RUN/roadmap.json, .npz   the Latent Space Roadmap built on those encodings (learning/roadmap.py)
 
 The folder is written under a temporary name and renamed at the end, so a run
 folder either is complete or does not exist.  Loading checks the format
@@ -85,7 +86,7 @@ def _plot_curves(curves: list[dict], path: Path, title: str) -> None:
 
 
 def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path: str, curves: list[dict],
-              encodings: dict, force: bool = False, extra: dict | None = None) -> Path:
+              encodings: dict, force: bool = False, extra: dict | None = None, roadmap=None) -> Path:
     from safetensors.numpy import save_file
     out = Path(out)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
@@ -101,6 +102,8 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         _plot_curves(curves, tmp / "curves.png", f"{cfg.model} on {dataset_meta.get('task')}")
         (tmp / "meta.json").write_text(json.dumps(dataset_meta, indent=2) + "\n")
         np.savez(tmp / "encodings.npz", **encodings)
+        if roadmap is not None:
+            roadmap.save(tmp)
         config = {"format": RUN_FORMAT, "version": RUN_VERSION, "model": cfg.model, "task": dataset_meta.get("task"),
                   "hyperparameters": cfg.to_dict(), "model_state": model.extra_state() if hasattr(model, "extra_state") else {},
                   "data": str(data_path), "versions": versions(), "git_revision": git_revision(),

@@ -132,9 +132,15 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     extra = {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
              "tuples": {"dataset": int(len(pairs.pairs)), "training": int(len(tuples)),
                         "augmented": int(tuples[:, 3].sum())}}
-    write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra)
+    from learning.roadmap import Roadmap, metric_for
+    t0 = time.perf_counter()
+    roadmap = Roadmap.fit(z, pairs.pairs, actions, cfg.min_cluster_size, metric_for(cfg.model))
+    extra["roadmap"] = {"nodes": roadmap.n_nodes, "edges": roadmap.n_edges, "seconds": time.perf_counter() - t0,
+                        "noise_share": float((roadmap.labels < 0).mean())}
+    write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra,
+              roadmap=roadmap)
     return {"run": str(out), "model": cfg.model, "epochs": cfg.epochs, "train_seconds": t_train,
-            "final_loss": curves[-1].get("loss"), **extra["tuples"]}
+            "final_loss": curves[-1].get("loss"), "roadmap": extra["roadmap"], **extra["tuples"]}
 
 
 def _actions(split, n: int) -> np.ndarray:

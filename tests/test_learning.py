@@ -32,12 +32,16 @@ def test_every_model_trains_and_round_trips(data, tmp_path, model):
     run = tmp_path / model
     summary = train_run(str(data), _cfg(model), str(run), progress=False)
     assert summary["model"] == model
-    for name in ("config.json", "weights.safetensors", "meta.json", "curves.csv", "curves.png", "encodings.npz"):
+    for name in ("config.json", "weights.safetensors", "meta.json", "curves.csv", "curves.png", "encodings.npz",
+                 "roadmap.json", "roadmap.npz"):
         assert (run / name).exists(), name
     config = json.loads((run / "config.json").read_text())
     assert config["hyperparameters"]["latent_dim"] == 12 and config["versions"]["torch"]
     saved = np.load(run / "encodings.npz", allow_pickle=False)
     assert saved["z"].shape == (41, 12) and saved["pairs"].shape == (40, 3)
+    from learning.roadmap import Roadmap
+    roadmap = Roadmap.load(run)
+    assert roadmap.labels.shape == (41,) and summary["roadmap"]["nodes"] == roadmap.n_nodes
     loaded, _ = load_run(run)
     images = load_images(load_pairs(data / "train"), SIZE)
     assert np.array_equal(encode(loaded, images), saved["z"])        # save/load: identical encodings

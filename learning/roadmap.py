@@ -1,0 +1,168 @@
+"""The Latent Space Roadmap (Algorithm 1 of the paper): cluster the latent space, link clusters that action pairs join.
+
+    Phase 1  reference graph: the encodings of the (non-augmented) training tuples, action pairs as edges
+    Phase 2  HDBSCAN clustering of the encodings, minimum cluster size m (paper: 5 in simulation, 2 real data)
+    Phase 3  one node per cluster; an edge where action pairs join two clusters, carrying the majority
+             recorded action and how many pairs support it; noise points (label -1) join no node
+
+Planning encodes start and goal, takes the nearest node of each (by the latent distance the model trained
+with) and returns all shortest paths with their actions.  A start or goal farther from its nearest node
+than that node's own radius is refused, not snapped.  A node's radius is derived from the roadmap itself:
+`RADIUS_SCALE` x the 95th percentile of its members' distances to its centre (at least the median radius
+of all nodes, so that a small tight cluster does not refuse its own kind).
+
+The fitted roadmap is plain arrays and JSON (`save` / `load`): no pickles, and the same data always give
+the same roadmap (HDBSCAN is deterministic).
+"""
+from __future__ import annotations
+
+import json
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+RADIUS_SCALE = 2.0
+ROADMAP_VERSION = 1
+
+
+def distances(a: np.ndarray, b: np.ndarray, metric: str) -> np.ndarray:
+    """Pairwise distances (len(a), len(b)) in the model's latent metric."""
+    if metric == "l1":
+        return np.abs(a[:, None, :] - b[None, :, :]).sum(-1)
+    if metric == "cosine":
+        an = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+        bn = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+        return 1.0 - an @ bn.T
+    return np.sqrt(((a[:, None, :] - b[None, :, :]) ** 2).sum(-1))
+
+
+def metric_for(model: str) -> str:
+    """The distance each model's loss shapes: L1 for the PC losses, cosine for NT-Xent, else Euclidean."""
+    return {"pc-ae": "l1", "pc-vae": "l1", "pc-siamese": "l1", "ce-siamese": "cosine"}.get(model, "l2")
+
+
+@dataclass
+class Refusal:
+    which: str          # "start" or "goal"
+    distance: float
+    radius: float
+
+    def __str__(self) -> str:
+        return (f"the {self.which} image is far from every roadmap node (distance {self.distance:.3g} "
+                f"> radius {self.radius:.3g} of the nearest): it looks like no known state")
+
+
+@dataclass
+class Plan:
+    start_node: int
+    goal_node: int
+    paths: list                 # node lists, all shortest paths
+    actions: list               # per path: [(pick, place), ...]
+    support: list               # per path: action pairs behind each edge
+
+
+@dataclass
+class Roadmap:
+    centers: np.ndarray                  # (V, d) mean encoding of each node's members
+    radius: np.ndarray                   # (V,) refusal radius of each node
+    labels: np.ndarray                   # (N,) node of each training encoding, -1 for noise
+    edges: dict = field(default_factory=dict)   # (u, v) -> {"action": (pick, place), "support": n}, both directions
+    metric: str = "l2"
+    min_cluster_size: int = 5
+
+    # -- fitting -----------------------------------------------------------------------
+    @classmethod
+    def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray, min_cluster_size: int = 5,
+            metric: str = "l2") -> "Roadmap":
+        """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place."""
+        import hdbscan
+        z = np.asarray(z, dtype=np.float64)
+        hdb_metric = {"l1": "manhattan", "l2": "euclidean", "cosine": "euclidean"}[metric]
+        points = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12) if metric == "cosine" else z
+        labels = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, metric=hdb_metric).fit_predict(points)
+        n_nodes = int(labels.max()) + 1 if len(labels) else 0
+        centers = np.stack([z[labels == k].mean(axis=0) for k in range(n_nodes)]) if n_nodes else np.zeros((0, z.shape[1]))
+        spread = np.array([np.percentile(distances(z[labels == k], centers[k:k + 1], metric)[:, 0], 95)
+                           for k in range(n_nodes)]) if n_nodes else np.zeros(0)
+        floor = np.median(spread) if n_nodes else 0.0
+        radius = RADIUS_SCALE * np.maximum(spread, floor) + 1e-9
+        votes: dict[tuple[int, int], Counter] = {}
+        for (i, j, s), (pick, place) in zip(pairs, actions):
+            a, b = int(labels[i]), int(labels[j])
+            if s != 0 or a < 0 or b < 0 or a == b:
+                continue
+            votes.setdefault((a, b), Counter())[(int(pick), int(place))] += 1
+            votes.setdefault((b, a), Counter())[(int(place), int(pick))] += 1     # actions are reversible
+        edges = {uv: {"action": c.most_common(1)[0][0], "support": int(sum(c.values()))} for uv, c in votes.items()}
+        return cls(centers, radius, labels.astype(np.int64), edges, metric, min_cluster_size)
+
+    # -- graph -------------------------------------------------------------------------
+    @property
+    def n_nodes(self) -> int:
+        return len(self.centers)
+
+    @property
+    def n_edges(self) -> int:
+        """Unordered node pairs joined by action pairs (|E| of the paper)."""
+        return len({tuple(sorted(uv)) for uv in self.edges})
+
+    def graph(self):
+        import networkx as nx
+        g = nx.Graph()
+        g.add_nodes_from(range(self.n_nodes))
+        g.add_edges_from({tuple(sorted(uv)) for uv in self.edges})
+        return g
+
+    # -- planning ----------------------------------------------------------------------
+    def nearest(self, z: np.ndarray) -> tuple[int, float]:
+        d = distances(np.asarray(z, dtype=np.float64)[None, :], self.centers, self.metric)[0]
+        k = int(d.argmin())
+        return k, float(d[k])
+
+    def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = 100) -> Plan | Refusal | None:
+        """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable."""
+        import networkx as nx
+        ends = []
+        for which, z in (("start", z_start), ("goal", z_goal)):
+            node, dist = self.nearest(z)
+            if dist > self.radius[node]:
+                return Refusal(which, dist, float(self.radius[node]))
+            ends.append(node)
+        start, goal = ends
+        try:
+            paths = []
+            for path in nx.all_shortest_paths(self.graph(), start, goal):
+                paths.append(path)
+                if len(paths) >= max_paths:
+                    break
+        except nx.NetworkXNoPath:
+            return None
+        actions = [[self.edges[(u, v)]["action"] for u, v in zip(p, p[1:])] for p in paths]
+        support = [[self.edges[(u, v)]["support"] for u, v in zip(p, p[1:])] for p in paths]
+        return Plan(start, goal, paths, actions, support)
+
+    # -- files -------------------------------------------------------------------------
+    def save(self, folder: str | Path) -> None:
+        from scenes.files import atomic_write, atomic_write_json
+        import io
+        folder = Path(folder)
+        buffer = io.BytesIO()
+        np.savez(buffer, centers=self.centers, radius=self.radius, labels=self.labels)
+        atomic_write(folder / "roadmap.npz", buffer.getvalue())
+        atomic_write_json(folder / "roadmap.json", {
+            "version": ROADMAP_VERSION, "metric": self.metric, "min_cluster_size": self.min_cluster_size,
+            "nodes": self.n_nodes, "edges": self.n_edges, "radius_scale": RADIUS_SCALE,
+            "directed_edges": [{"u": u, "v": v, "pick": e["action"][0], "place": e["action"][1],
+                                "support": e["support"]} for (u, v), e in sorted(self.edges.items())]})
+
+    @classmethod
+    def load(cls, folder: str | Path) -> "Roadmap":
+        folder = Path(folder)
+        meta = json.loads((folder / "roadmap.json").read_text())
+        arrays = np.load(folder / "roadmap.npz", allow_pickle=False)
+        edges = {(e["u"], e["v"]): {"action": (e["pick"], e["place"]), "support": e["support"]}
+                 for e in meta["directed_edges"]}
+        return cls(arrays["centers"], arrays["radius"], arrays["labels"], edges, meta["metric"],
+                   meta["min_cluster_size"])

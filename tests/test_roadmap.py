@@ -1,0 +1,83 @@
+"""The Latent Space Roadmap on synthetic latent data whose clusters and edges are known."""
+import numpy as np
+import pytest
+
+from learning.roadmap import Refusal, Roadmap
+
+# a diamond 0-1-3, 0-2-3 plus a tail 3-4-5: 6 states, 6 transitions
+EDGES = [(0, 1), (0, 2), (1, 3), (2, 3), (3, 4), (4, 5)]
+PER = 12
+
+
+def synthetic(seed=0, metric="l2"):
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(0, 1, (6, 12)) * 10
+    z = np.concatenate([c + rng.normal(0, 0.1, (PER, 12)) for c in centres])
+    state = np.repeat(np.arange(6), PER)
+    pairs, actions = [], []
+    for k in range(6):                                   # similar pairs inside each blob
+        members = np.flatnonzero(state == k)
+        for a, b in zip(members[:-1], members[1:]):
+            pairs.append((a, b, 1))
+            actions.append((-1, -1))
+    for u, v in EDGES:                                   # action pairs: "move u -> v" recorded as (u, v)
+        for n in range(3):
+            pairs.append((u * PER + n, v * PER + n + 1, 0))
+            actions.append((u, v))
+    return z, np.array(pairs), np.array(actions), state, centres
+
+
+def _node_of_state(rm, state):
+    return {int(s): int(np.bincount(rm.labels[state == s][rm.labels[state == s] >= 0]).argmax()) for s in range(6)}
+
+
+def test_exact_nodes_edges_and_actions():
+    z, pairs, actions, state, centres = synthetic()
+    rm = Roadmap.fit(z, pairs, actions, min_cluster_size=5)
+    assert rm.n_nodes == 6 and rm.n_edges == len(EDGES)
+    node = _node_of_state(rm, state)
+    assert len(set(node.values())) == 6                  # one node per state
+    for u, v in EDGES:
+        assert rm.edges[(node[u], node[v])] == {"action": (u, v), "support": 3}
+        assert rm.edges[(node[v], node[u])]["action"] == (v, u)          # reversed action
+
+
+def test_all_shortest_paths_with_actions():
+    z, pairs, actions, state, centres = synthetic()
+    rm = Roadmap.fit(z, pairs, actions)
+    node = _node_of_state(rm, state)
+    plan = rm.plan(centres[0] + 0.05, centres[5] - 0.05)
+    assert plan.start_node == node[0] and plan.goal_node == node[5]
+    assert sorted(plan.actions) == [[(0, 1), (1, 3), (3, 4), (4, 5)], [(0, 2), (2, 3), (3, 4), (4, 5)]]
+    assert all(len(p) == 5 for p in plan.paths) and plan.support[0] == [3, 3, 3, 3]
+
+
+@pytest.mark.parametrize("metric", ["l1", "l2", "cosine"])
+def test_far_queries_are_refused_not_snapped(metric):
+    z, pairs, actions, state, centres = synthetic(metric=metric)
+    rm = Roadmap.fit(z, pairs, actions, metric=metric)
+    far = centres.mean(axis=0) + 1e3 * np.ones(12) * (1 if metric != "cosine" else 0) + \
+        (np.r_[np.ones(6), -np.ones(6)] * 50 if metric == "cosine" else 0)
+    start_refused = rm.plan(far, centres[1])
+    assert isinstance(start_refused, Refusal) and start_refused.which == "start"
+    goal_refused = rm.plan(centres[1], far)
+    assert isinstance(goal_refused, Refusal) and goal_refused.which == "goal"
+    assert not isinstance(rm.plan(centres[1] * 1.001, centres[4]), Refusal)
+
+
+def test_deterministic_and_round_trips_without_pickles(tmp_path):
+    z, pairs, actions, state, centres = synthetic()
+    a = Roadmap.fit(z, pairs, actions)
+    b = Roadmap.fit(z, pairs, actions)
+    assert np.array_equal(a.labels, b.labels) and a.edges == b.edges
+    a.save(tmp_path)
+    c = Roadmap.load(tmp_path)
+    assert c.edges == a.edges and np.allclose(c.centers, a.centers) and c.metric == a.metric
+    assert c.plan(centres[0], centres[3]).actions == a.plan(centres[0], centres[3]).actions
+
+
+def test_noise_and_unreachable():
+    z, pairs, actions, state, centres = synthetic()
+    keep = ~np.isin(np.arange(len(pairs)), np.flatnonzero((pairs[:, 2] == 0) & np.isin(actions[:, 0], [3, 4])))
+    rm = Roadmap.fit(z, pairs[keep], actions[keep])       # cut the 3-4 and 4-5 links
+    assert rm.plan(centres[0], centres[5]) is None
