@@ -110,6 +110,19 @@ def cmd_train(args) -> None:
                          f"nodes, {rm['edges']} edges, {rm['noise_share']:.0%} noise; run in {args.out}")
 
 
+def cmd_evaluate(args) -> None:
+    from learning.evaluate import evaluate_run
+    if args.queries < 1:
+        _fail("--queries must be at least 1")
+    if args.tsne and not args.tsne.lower().endswith(".png"):
+        _fail(f"--tsne {args.tsne} must end in .png")
+    r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed)
+    keys = ("nodes", "edges", "h_c", "c_c", "s_c", "c_e", "pct_all", "pct_any")
+    human = "  ".join(f"{k} {r[k]:.3g}" if isinstance(r[k], float) else f"{k} {r[k]}" for k in keys)
+    human += f"  (noise {r['noise_share']:.0%}, refused {r['pct_refused']:.1f} %, unreachable {r['pct_unreachable']:.1f} %)"
+    _emit(args, r, f"{r['model']} on {r['task']}: {human}")
+
+
 # -- parser -------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit 2 like every other bad input."""
@@ -125,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("tasks", help="the three tasks: states, transitions, cells, views")
     s.add_argument("--json", action="store_true")
-    s.set_defaults(run=cmd_tasks)
+    s.set_defaults(func=cmd_tasks)
 
     s = sub.add_parser("render", help="render one observation of a state to a PNG")
     s.add_argument("--task", required=True)
@@ -136,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", type=int, default=256, help="image side in pixels")
     s.add_argument("--out", required=True, help="FILE.png")
     s.add_argument("--json", action="store_true")
-    s.set_defaults(run=cmd_render)
+    s.set_defaults(func=cmd_render)
 
     s = sub.add_parser("collect", help="collect a train + holdout dataset of image pairs")
     s.add_argument("--task", required=True)
@@ -152,7 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="continue a stopped collection in --out")
     s.add_argument("--out", required=True, help="dataset folder (DIR/train, DIR/holdout)")
     s.add_argument("--json", action="store_true")
-    s.set_defaults(run=cmd_collect)
+    s.set_defaults(func=cmd_collect)
 
     s = sub.add_parser("train", help="train an encoder on a dataset; writes a run folder")
     s.add_argument("--data", required=True, help="dataset folder (DIR or DIR/train)")
@@ -180,7 +193,16 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--min-cluster-size", type=int, help="HDBSCAN m of the roadmap, 5 (paper: 5 sim, 2 real)")
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
-    s.set_defaults(run=cmd_train)
+    s.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("evaluate", help="the paper's clustering and planning metrics of a run on a holdout set")
+    s.add_argument("--run", required=True)
+    s.add_argument("--data", required=True, help="dataset folder (its holdout/ is used) or a holdout split")
+    s.add_argument("--queries", type=int, default=1000, help="random start/goal holdout pairs (paper: 1000)")
+    s.add_argument("--tsne", help="FILE.png: 2-D t-SNE of the training encodings, coloured by true state")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_evaluate)
     return p
 
 
@@ -196,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
-        args.run(args)
+        args.func(args)
     except (BadInput, CollectBadInput, BadState, BadDataset, BadRun) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -117,6 +117,8 @@ class Roadmap:
 
     # -- planning ----------------------------------------------------------------------
     def nearest(self, z: np.ndarray) -> tuple[int, float]:
+        if self.n_nodes == 0:
+            return -1, float("inf")
         d = distances(np.asarray(z, dtype=np.float64)[None, :], self.centers, self.metric)[0]
         k = int(d.argmin())
         return k, float(d[k])
@@ -127,8 +129,8 @@ class Roadmap:
         ends = []
         for which, z in (("start", z_start), ("goal", z_goal)):
             node, dist = self.nearest(z)
-            if dist > self.radius[node]:
-                return Refusal(which, dist, float(self.radius[node]))
+            if node < 0 or dist > self.radius[node]:
+                return Refusal(which, dist, float(self.radius[node]) if node >= 0 else 0.0)
             ends.append(node)
         start, goal = ends
         try:

@@ -1,0 +1,42 @@
+"""`cli.py evaluate`: a run folder's roadmap judged by the paper's metrics on a holdout dataset."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from learning.dataset import BadDataset, load_images, load_pairs
+from learning.metrics import (clustering_scores, edge_correctness, load_states, node_states, planning_scores,
+                              tsne_plot)
+from learning.run import BadRun, load_run
+
+
+def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0) -> dict:
+    from learning.roadmap import Roadmap
+    run_path = Path(run)
+    model, config = load_run(run_path)
+    if not (run_path / "roadmap.json").exists() or not (run_path / "roadmap.npz").exists():
+        raise BadRun(f"run {run} has no roadmap (roadmap.json / roadmap.npz); train it again")
+    roadmap = Roadmap.load(run_path)
+    data_path = Path(data)
+    hold_dir = data_path / "holdout" if (data_path / "holdout").exists() else data_path
+    hold = load_pairs(hold_dir)
+    task = config.get("task")
+    if hold.meta.get("task") != task:
+        raise BadDataset(f"the holdout set {hold_dir} is of task {hold.meta.get('task')}, the run of {task}")
+    train_dir = Path(config["data"])
+    enc = np.load(run_path / "encodings.npz", allow_pickle=False)
+    train_states_by_path = load_states(train_dir)
+    train_states = [train_states_by_path[p] for p in enc["images"]]
+    scores = clustering_scores(enc["z"], roadmap.labels, train_states, roadmap.metric)
+    truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
+    scores.update({"nodes": roadmap.n_nodes, "edges": roadmap.n_edges,
+                   "c_e": edge_correctness(roadmap, truth, task)})
+    from learning.train import encode
+    z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
+    hold_states_by_path = load_states(hold_dir)
+    scores.update(planning_scores(roadmap, truth, z_hold, [hold_states_by_path[p] for p in hold.paths], task,
+                                  queries, seed))
+    if tsne:
+        tsne_plot(enc["z"], train_states, tsne, f"{config['model']} on {task}")
+    return {"run": str(run), "model": config["model"], "task": task, **scores}
