@@ -82,10 +82,10 @@ def cmd_collect(args) -> None:
 
 
 def cmd_train(args) -> None:
-    from learning.config import MODELS, TrainConfig
+    from learning.config import TABLE_ROWS, TrainConfig
     from learning.train import train_run
-    if args.model not in MODELS:
-        _fail(f"unknown model {args.model!r}; models: {', '.join(MODELS)}")
+    if args.model not in TABLE_ROWS:
+        _fail(f"unknown model {args.model!r}; models: {', '.join(TABLE_ROWS)}")
     for name in ("epochs", "latent_dim", "image_size", "batch_size"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -121,6 +121,30 @@ def cmd_evaluate(args) -> None:
     human = "  ".join(f"{k} {r[k]:.3g}" if isinstance(r[k], float) else f"{k} {r[k]}" for k in keys)
     human += f"  (noise {r['noise_share']:.0%}, refused {r['pct_refused']:.1f} %, unreachable {r['pct_unreachable']:.1f} %)"
     _emit(args, r, f"{r['model']} on {r['task']}: {human}")
+
+
+def cmd_benchmark(args) -> None:
+    from learning.benchmark import run_benchmark
+    from learning.collect import DEFAULT_HOLDOUT, CollectConfig, collect
+    from learning.config import TABLE_ROWS
+    from scenes.rules import get_task
+    get_task(args.task)
+    models = [m.strip() for m in args.models.split(",")] if args.models else list(TABLE_ROWS)
+    unknown = [m for m in models if m not in TABLE_ROWS]
+    if unknown:
+        _fail(f"unknown model {unknown[0]!r}; models: {', '.join(TABLE_ROWS)}")
+    if args.augment < 0 or args.workers < 1 or args.queries < 1:
+        _fail("--augment must be 0 or more, --workers and --queries at least 1")
+    out = Path(args.out)
+    config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
+                           different_views=args.different_views, pairs=args.pairs,
+                           holdout=DEFAULT_HOLDOUT[args.task] if args.holdout is None else args.holdout,
+                           distractors=args.distractors, seed=args.seed)
+    data = out / "data"
+    collect(config, data, workers=args.workers, resume=data.exists(), progress=True)   # reuses a complete dataset
+    result = run_benchmark(str(data), str(out), args.task, models, args.augment, args.seed, args.queries,
+                           args.workers, args.ray_address, args.epochs, progress=True)
+    _emit(args, result, result["markdown"] + f"\ntables: {result['table_md']}, {result['table_csv']}; t-SNE: {result['tsne']}")
 
 
 # -- parser -------------------------------------------------------------------------
@@ -203,6 +227,24 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_evaluate)
+
+    s = sub.add_parser("benchmark", help="the paper's table for one dataset family: collect, train all, evaluate")
+    s.add_argument("--task", required=True)
+    s.add_argument("--views", required=True)
+    s.add_argument("--different-views", action="store_true")
+    s.add_argument("--distractors", type=int, default=0)
+    s.add_argument("--models", help="comma-separated (default: raw and all seven)")
+    s.add_argument("--augment", type=int, default=0)
+    s.add_argument("--pairs", type=int, default=2500)
+    s.add_argument("--holdout", type=int, default=None)
+    s.add_argument("--epochs", type=int, default=None, help="override every model's epochs (default: each model's)")
+    s.add_argument("--queries", type=int, default=1000)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--workers", type=int, default=2, help="parallel jobs without Ray, and collection workers")
+    s.add_argument("--ray-address", help="an existing Ray cluster (needs pip install '.[cluster]')")
+    s.add_argument("--out", default="benchmark_out")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_benchmark)
     return p
 
 

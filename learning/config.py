@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 MODELS = ("pca", "ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese")
+TABLE_ROWS = ("raw",) + MODELS          # "raw": the paper's "-" row, raw observations without a model
 AUTOENCODERS = ("ae", "beta-vae", "pc-ae", "pc-vae")
 SIAMESE = ("pc-siamese", "ce-siamese")
 
@@ -60,7 +61,7 @@ class TrainConfig:
         c = TrainConfig(**asdict(self))
         if c.epochs is None:
             c.epochs = PAPER["epochs_siamese"][0] if c.model in SIAMESE else (
-                1 if c.model == "pca" else PAPER["epochs_autoencoder"][0])
+                1 if c.model in ("pca", "raw") else PAPER["epochs_autoencoder"][0])
         if c.stages is None:
             c.stages = 6 if task == "shelf_arrangement" else 4
         if c.d_m is None and c.model == "pc-siamese":

@@ -21,6 +21,9 @@ def make_model(cfg: TrainConfig):
     seed_everything(cfg.seed)
     if cfg.model == "pca":
         return PCAModel(cfg)
+    if cfg.model == "raw":
+        from learning.models.raw import RawModel
+        return RawModel(cfg)
     if cfg.model in AUTOENCODERS:
         return AutoEncoderModel(cfg)
     if cfg.model in SIAMESE:

@@ -1,0 +1,33 @@
+"""`cli.py benchmark`: the table for one family, best values in bold, parallel jobs."""
+import csv
+import json
+
+from conftest import run_cli
+from learning.benchmark import best_marks, tables
+
+
+def test_best_marks_and_tables():
+    rows = [{"model": "raw", "nodes": 20, "h_c": 0.5, "c_c": 0.4, "s_c": 0.1, "edges": 10, "c_e": 0.5, "pct_all": 0.0,
+             "pct_any": 1.0},
+            {"model": "ce-siamese", "nodes": 13, "h_c": 0.9, "c_c": 0.95, "s_c": 0.6, "edges": 30, "c_e": 1.0,
+             "pct_all": 90.0, "pct_any": 99.0}]
+    best = best_marks(rows, n_states=12, n_transitions=24)
+    assert best["nodes"] == 13 and best["edges"] == 30 and best["pct_any"] == 99.0
+    md, text = tables(rows, "box_stacking")
+    lines = md.splitlines()
+    assert lines[0].startswith("| model | \\|V\\|") and lines[2].startswith("| - |")
+    assert "**99.0**" in lines[3] and "**13**" in lines[3] and "**1.00**" in lines[3]
+    parsed = list(csv.DictReader(text.splitlines()))
+    assert [r["model"] for r in parsed] == ["-", "ce-siamese"] and float(parsed[1]["pct_any"]) == 99.0
+
+
+def test_benchmark_cli_end_to_end(tmp_path):
+    out = tmp_path / "family"
+    r = run_cli("benchmark", "--task", "box_stacking", "--views", "front", "--pairs", 40, "--holdout", 10,
+                "--models", "raw,pca", "--queries", 20, "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert [row["model"] for row in result["rows"]] == ["raw", "pca"]
+    assert (out / "table.md").exists() and (out / "table.csv").exists() and (out / "data" / "holdout").exists()
+    r = run_cli("benchmark", "--task", "box_stacking", "--views", "front", "--models", "pca,vit", "--out", out)
+    assert r.returncode == 2 and "unknown model 'vit'" in r.stderr
