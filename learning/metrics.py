@@ -98,8 +98,14 @@ def tsne_plot(z: np.ndarray, states: list[str], path: str | Path, title: str, se
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from sklearn.manifold import TSNE
-    xy = TSNE(n_components=2, random_state=seed, init="pca",
-              perplexity=min(30.0, max(2.0, (len(z) - 1) / 3))).fit_transform(z)
+    z = np.asarray(z, dtype=np.float64)
+    degenerate = len(z) < 3 or not np.isfinite(z).all() or z.std(axis=0).max() < 1e-9
+    if degenerate:      # scikit-learn's t-SNE crashes the process on such input
+        xy = np.zeros((len(z), 2))
+        title += " (degenerate: all encodings equal)"
+    else:
+        xy = TSNE(n_components=2, random_state=seed, init="pca",
+                  perplexity=min(30.0, max(2.0, (len(z) - 1) / 3))).fit_transform(z)
     codes = {s: k for k, s in enumerate(sorted(set(states)))}
     fig, ax = plt.subplots(figsize=(5, 5))
     ax.scatter(xy[:, 0], xy[:, 1], c=[codes[s] for s in states], cmap="nipy_spectral", s=6)

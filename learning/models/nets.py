@@ -99,5 +99,7 @@ class ShallowEncoder(nn.Module):
         self.latent_relu = latent_relu
 
     def forward(self, x):
-        z = self.fc(self.body(x).flatten(1))
+        # Centre the [0, 1] pixels: with all-positive inputs the ReLUs could all die at the first
+        # steps, and the encoder then maps every image to one point (seen with NT-Xent).
+        z = self.fc(self.body((x - 0.5) * 4.0).flatten(1))
         return torch.relu(z) if self.latent_relu else z
