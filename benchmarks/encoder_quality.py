@@ -20,19 +20,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from learning.config import TrainConfig                                            # noqa: E402
 from learning.dataset import load_images, load_pairs, training_tuples              # noqa: E402
+from learning.metrics import load_states                                            # noqa: E402
 from learning.train import encode, fit, make_model, pick_device                    # noqa: E402
 
 
-def states_of(split: Path) -> dict:
-    out = {}
-    for line in (split / "pairs.jsonl").read_text().splitlines():
-        t = json.loads(line)
-        out[t["i"]], out[t["j"]] = t["state_i"], t["state_j"]
-    return out
-
-
 def nn_state_accuracy(z_train, train_paths, z_hold, hold_paths, data: Path) -> float:
-    s_train, s_hold = states_of(data / "train"), states_of(data / "holdout")
+    s_train, s_hold = load_states(data / "train"), load_states(data / "holdout")
     d = ((z_hold[:, None, :] - z_train[None, :, :]) ** 2).sum(-1)
     nearest = d.argmin(axis=1)
     return float(np.mean([s_hold[p] == s_train[train_paths[k]] for p, k in zip(hold_paths, nearest)]))

@@ -23,10 +23,7 @@ class PairData:
     meta: dict
     paths: list[str]
     pairs: np.ndarray       # (M, 3) int64: index of o_i, index of o_j, s
-
-    @property
-    def n_action(self) -> int:
-        return int((self.pairs[:, 2] == 0).sum())
+    actions: np.ndarray     # (M, 2) int64: pick, place the robot did (-1, -1 for similar pairs)
 
 
 def load_pairs(split_dir: str | Path) -> PairData:
@@ -42,13 +39,15 @@ def load_pairs(split_dir: str | Path) -> PairData:
     except json.JSONDecodeError:
         raise BadDataset(f"{meta_path} is not valid JSON") from None
     index: dict[str, int] = {}
-    rows = []
+    rows, actions = [], []
     for n, line in enumerate(pairs_path.read_text().splitlines(), 1):
         if not line.strip():
             continue
         try:
             t = json.loads(line)
             i, j, s = t["i"], t["j"], int(t["s"])
+            act = t.get("action")
+            actions.append((int(act["pick"]), int(act["place"])) if act else (-1, -1))
         except (json.JSONDecodeError, KeyError, TypeError, ValueError):
             raise BadDataset(f"{pairs_path}:{n} is not a tuple line") from None
         if s not in (0, 1):
@@ -60,7 +59,7 @@ def load_pairs(split_dir: str | Path) -> PairData:
     missing = [p for p in paths if not (root / p).exists()]
     if missing:
         raise BadDataset(f"dataset {root} is incomplete: {len(missing)} images are missing, e.g. {missing[0]}")
-    return PairData(root, meta, paths, np.asarray(rows, dtype=np.int64))
+    return PairData(root, meta, paths, np.asarray(rows, dtype=np.int64), np.asarray(actions, dtype=np.int64))
 
 
 def resolve_split(data: str | Path) -> Path:

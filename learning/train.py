@@ -73,7 +73,7 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     model.net.to(device)
     optimiser = torch.optim.Adam(model.net.parameters(), lr=cfg.lr)
     rng = np.random.default_rng(cfg.seed)
-    rows = model.select_tuples(tuples) if hasattr(model, "select_tuples") else tuples
+    rows = model.select_tuples(tuples)
     if len(rows) == 0:
         raise ValueError("the dataset has no tuples this model can learn from (CE-Siamese needs similar pairs)")
     curves = []
@@ -130,7 +130,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     curves = fit(model, images, tuples, cfg, device, progress)
     t_train = time.perf_counter() - t0
     z = encode(model, images, device)
-    actions = _actions(split, len(pairs.pairs))
+    actions = pairs.actions
     encodings = {"z": z, "images": np.array(pairs.paths), "pairs": pairs.pairs, "actions": actions}
     extra = {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
              "tuples": {"dataset": int(len(pairs.pairs)), "training": int(len(tuples)),
@@ -145,13 +145,3 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     return {"run": str(out), "model": cfg.model, "epochs": cfg.epochs, "train_seconds": t_train,
             "final_loss": curves[-1].get("loss"), "roadmap": extra["roadmap"], **extra["tuples"]}
 
-
-def _actions(split, n: int) -> np.ndarray:
-    """(n, 2) pick/place of each tuple (-1 for similar pairs): what the robot did, for the roadmap's edges."""
-    import json
-    out = np.full((n, 2), -1, dtype=np.int64)
-    lines = [json.loads(line) for line in (split / "pairs.jsonl").read_text().splitlines() if line.strip()]
-    for k, t in enumerate(lines[:n]):
-        if t.get("action"):
-            out[k] = (t["action"]["pick"], t["action"]["place"])
-    return out

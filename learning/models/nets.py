@@ -103,3 +103,5 @@ class ShallowEncoder(nn.Module):
         # steps, and the encoder then maps every image to one point (seen with NT-Xent).
         z = self.fc(self.body((x - 0.5) * 4.0).flatten(1))
         return torch.relu(z) if self.latent_relu else z
+
+    encode = forward        # the latent state, as AutoEncoderNet.encode

@@ -16,7 +16,6 @@ class SiameseModel:
     def __init__(self, cfg: TrainConfig):
         self.cfg = cfg
         self.net = ShallowEncoder(cfg.image_size, cfg.latent_dim, cfg.channels, cfg.latent_relu, cfg.pool)
-        self.net.encode = self.net.forward
         self.d_m = cfg.d_m
 
     def select_tuples(self, tuples):
