@@ -28,7 +28,7 @@ class Camera:
 class ObjectSpec:
     """A task object or distractor, built from primitives or a generated mesh."""
     name: str
-    kind: str                      # box | bowl | pot | mug | plate | can | ball | book | bottle | toy
+    kind: str                      # box | bowl | pot | mug | jar | can | ball | book | bottle | toy
     color: tuple[float, float, float, float]
     size: tuple[float, ...]        # kind-specific dimensions (see scenes.shapes)
     mass: float = 0.1
@@ -125,14 +125,16 @@ LAYOUTS: dict[str, Layout] = {
         position_noise_m=0.01,
         yaw_noise_rad=np.deg2rad(15),
         objects=(
-            ObjectSpec("bowl", "bowl", (0.9, 0.9, 0.85, 1.0), (0.055, 0.045)),      # rim radius, height
-            ObjectSpec("pot", "pot", (0.25, 0.25, 0.28, 1.0), (0.04, 0.07)),        # radius, height
+            # Sized for the Panda hand (8 cm opening) reaching into a shelf: each has a band
+            # 3.6-5.4 cm above its base, at most 6.7 cm wide, for a horizontal grasp.
+            ObjectSpec("bowl", "bowl", (0.9, 0.9, 0.85, 1.0), (0.035, 0.06)),       # rim radius, height
+            ObjectSpec("pot", "pot", (0.25, 0.25, 0.28, 1.0), (0.03, 0.08)),        # radius, height
             ObjectSpec("mug", "mug", (0.8, 0.2, 0.15, 1.0), (0.032, 0.085)),        # radius, height
-            ObjectSpec("plate", "plate", (0.95, 0.95, 0.97, 1.0), (0.065, 0.018)),  # radius, height
+            ObjectSpec("jar", "jar", (0.55, 0.75, 0.85, 1.0), (0.028, 0.1)),        # radius, height
         ),
         cameras={"front": Camera(eye=(-0.05, -0.6, 0.88), target=(0.62, 0.0, 0.22), fov_y_deg=52)},
         shelves=tuple({"y": y} for y in SA_UNIT_Y),
-        slot_side_offset_m=0.08,
+        slot_side_offset_m=0.06,   # leaves the hand (20.5 cm across) clear of the shelf's side walls
         rest_pose=(1.35, -0.5, 0.0, -2.5, 0.0, 2.0, 0.785),   # swung aside, clear of the camera's view
         distractors=(
             ObjectSpec("can", "can", (0.1, 0.55, 0.75, 1.0), (0.028, 0.1)),

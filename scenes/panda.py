@@ -106,6 +106,32 @@ def panda_urdf() -> Path:
     return urdf_out
 
 
+@lru_cache(maxsize=None)
+def panda_urdf_fingers_open() -> Path:
+    """A copy with the fingers welded open (7 DoF): what IK and motion planning use.
+
+    The hand's pads stay 8 cm apart, so a held object never touches them in
+    the planning model; the simulation closes real fingers.
+    """
+    full = panda_urdf()
+    out = full.with_name("panda_fingers_open.urdf")
+    if out.exists():
+        return out
+    text = full.read_text()
+
+    def weld(m: re.Match) -> str:
+        sign = "-" if m[1] == "2" else ""
+        return (f'<joint name="panda_finger_joint{m[1]}" type="fixed">\n'
+                f'        <parent link="panda_hand"/>\n        <child link="panda_{m[2]}finger"/>\n'
+                f'        <origin rpy="0 0 0" xyz="0 {sign}{FINGER_OPEN} 0.0584"/>\n    </joint>')
+    text, n = re.subn(r'<joint name="panda_finger_joint(\d)" type="prismatic">\s*<parent link="panda_hand"/>\s*'
+                      r'<child link="panda_(left|right)finger"/>.*?</joint>', weld, text, flags=re.S)
+    if n != 2:
+        raise RuntimeError("panda URDF: expected two prismatic finger joints to weld")
+    atomic_write(out, text.encode())
+    return out
+
+
 def disabled_collision_pairs() -> list[tuple[str, str]]:
     """The SRDF's disable_collisions pairs (link names), to apply as collision filters."""
     text = (source_dir() / "srdf/panda.srdf").read_text()

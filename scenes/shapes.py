@@ -1,7 +1,7 @@
 """Geometry of task objects, distractors and clutter, attached to Drake bodies.
 
 Each body's frame is at the centre of the object's base, so an object stands
-in a cell when its frame is at the cell's position.  Bowls and plates are
+in a cell when its frame is at the cell's position.  Bowls are
 revolved meshes generated once into the cache (no downloads); the rest are
 primitives.
 """
@@ -39,12 +39,6 @@ def bowl_mesh(rim_radius: float, height: float) -> Path:
                                   (base - t, t), (0.0, t)])
 
 
-def plate_mesh(radius: float, height: float) -> Path:
-    t = 0.004
-    return _revolved_obj("plate", [(0.0, 0.0), (radius * 0.6, 0.0), (radius, height), (radius - t, height),
-                                   (radius * 0.6 - t, t), (0.0, t)])
-
-
 @dataclass
 class Part:
     shape: object               # a pydrake.geometry Shape
@@ -79,6 +73,10 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
         r, h = s
         return [Part(Cylinder(r, h), at(h / 2), c),
                 Part(Box(0.012, 0.03, 0.6 * h), at(h / 2, x=r + 0.01), c)]
+    if spec.kind == "jar":
+        r, h = s
+        return [Part(Cylinder(r, 0.88 * h), at(0.44 * h), c),
+                Part(Cylinder(r * 0.9, 0.12 * h), at(0.94 * h), (0.85, 0.75, 0.2, 1.0))]
     if spec.kind == "pot":
         r, h = s
         handle = (0.1, 0.1, 0.1, 1.0)
@@ -88,9 +86,6 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
                 Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), handle)]
     if spec.kind == "bowl":
         path = str(bowl_mesh(*s))
-        return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]
-    if spec.kind == "plate":
-        path = str(plate_mesh(*s))
         return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]
     if spec.kind == "person":
         r, h = s
@@ -123,7 +118,7 @@ def merged_visual(spec: ObjectSpec) -> Path | None:
     four draw calls.  The merged mesh takes the object's colour.
     """
     parts = [p for p in shape_parts(spec) if p.rgba is not None]
-    if spec.kind in ("box", "book", "bowl", "plate"):
+    if spec.kind in ("box", "book", "bowl"):
         return None     # already one cheap shape
     # Drake tessellates a Sphere or Cylinder finely (thousands of triangles);
     # ours are coarse, which a 256 px camera cannot tell.

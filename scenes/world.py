@@ -16,7 +16,8 @@ import numpy as np
 from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
                            SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
 from scenes.files import atomic_write
-from scenes.panda import FINGER_OPEN, cache_root, disabled_collision_pairs, panda_urdf
+from scenes.panda import (ARM_JOINTS, FINGER_JOINTS, FINGER_OPEN, cache_root, disabled_collision_pairs, panda_urdf,
+                          panda_urdf_fingers_open)
 from scenes.shapes import merged_visual, shape_parts
 
 N_LIGHT_RIGS = 4   # each rig is a renderer, and every renderer costs ~2 ms of pose updates a frame
@@ -58,10 +59,35 @@ class World:
     renderers: list = field(default_factory=list)   # renderer names, one per light rig
 
 
-def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = ""):
+# Contact in the physics simulation: compliant objects and finger pads against
+# rigid scenery (hydroelastic); mu = 1 as for rubber pads on card or ceramic.
+FRICTION = 1.0
+OBJECT_MODULUS_PA = 5e6
+PAD_MODULUS_PA = 1e6
+
+
+def contact_properties(kind: str | None):
+    """Collision properties for `kind` ("compliant", "pad", "rigid"), or plain friction when None."""
+    from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
+                                  AddRigidHydroelasticProperties, ProximityProperties)
+    from pydrake.multibody.plant import CoulombFriction
+    friction = CoulombFriction(FRICTION, FRICTION)
+    if kind is None:
+        return friction
+    props = ProximityProperties()
+    AddContactMaterial(dissipation=5.0, friction=friction, properties=props)
+    if kind == "rigid":
+        AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
+    else:
+        AddCompliantHydroelasticProperties(resolution_hint=0.005, properties=props,
+                                           hydroelastic_modulus=PAD_MODULUS_PA if kind == "pad" else OBJECT_MODULUS_PA)
+    return props
+
+
+def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = "",
+                     simulated: bool = False):
     from pydrake.geometry import Mesh
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import CoulombFriction
     from pydrake.multibody.tree import SpatialInertia, UnitInertia
     # A solid cylinder-ish inertia is close enough for every kind at this scale.
     r = max(spec.size[0], 0.02)
@@ -75,7 +101,8 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
         if part.rgba is not None and merged is None:
             plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
         if collision and part.collision:
-            plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}", CoulombFriction(1.0, 1.0))
+            plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}",
+                                            contact_properties("compliant" if simulated else None))
     return body
 
 
@@ -96,15 +123,14 @@ def _slabs_mesh(name: str, slabs: list[tuple[tuple, tuple]]) -> str:
     return str(out)
 
 
-def _add_static_boxes(plant, name: str, slabs, rgba, collision: bool = True) -> None:
+def _add_static_boxes(plant, name: str, slabs, rgba, collision: bool = True, simulated: bool = False) -> None:
     from pydrake.geometry import Box, Mesh
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import CoulombFriction
     plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_slabs_mesh(name, slabs)), name, list(rgba))
     if collision:
         for i, (size, centre) in enumerate(slabs):
             plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(list(centre)), Box(*size),
-                                            f"{name}{i}", CoulombFriction(1.0, 1.0))
+                                            f"{name}{i}", contact_properties("rigid" if simulated else None))
 
 
 def _room_mesh() -> str:
@@ -130,7 +156,7 @@ def palette(kind: str, n: int = PALETTE_SIZE) -> list[tuple[float, float, float]
     return [colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.05, s_hi), rng.uniform(lo, hi)) for _ in range(n)]
 
 
-def _add_room(plant, variants: bool) -> dict:
+def _add_room(plant, variants: bool, simulated: bool = False) -> dict:
     """Table top (collision always) and its look; with `variants`, one free body per palette colour.
 
     Changing a geometry's perception colour costs ~4 ms (Drake re-registers it
@@ -138,11 +164,11 @@ def _add_room(plant, variants: bool) -> dict:
     """
     from pydrake.geometry import Box, Mesh
     from pydrake.math import RigidTransform
-    from pydrake.multibody.plant import CoulombFriction
     from pydrake.multibody.tree import SpatialInertia
     (x0, x1), (y0, y1), t = TABLE["x"], TABLE["y"], TABLE["thickness"]
     top, X_top = Box(x1 - x0, y1 - y0, t), RigidTransform([(x0 + x1) / 2, (y0 + y1) / 2, -t / 2])
-    plant.RegisterCollisionGeometry(plant.world_body(), X_top, top, "table_top", CoulombFriction(1.0, 1.0))
+    plant.RegisterCollisionGeometry(plant.world_body(), X_top, top, "table_top",
+                                    contact_properties("rigid" if simulated else None))
     if not variants:
         plant.RegisterVisualGeometry(plant.world_body(), X_top, top, "table_top", [0.6, 0.45, 0.3, 1])
         plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_room_mesh()), "room", [0.7, 0.7, 0.72, 1])
@@ -163,7 +189,7 @@ def _add_tiles(plant, layout: Layout):
                       (0.82, 0.82, 0.8, 1), collision=False)
 
 
-def _add_shelves(plant, layout: Layout):
+def _add_shelves(plant, layout: Layout, simulated: bool = False):
     d, w, t = SA_SHELF_DEPTH, SA_UNIT_WIDTH, SA_BOARD_T
     top, x = SA_BOARD_Z[-1], SA_SHELF_CENTER_X
     slabs = []
@@ -172,7 +198,7 @@ def _add_shelves(plant, layout: Layout):
         slabs += [((d, w, t), (x, y, z - t / 2)) for z in SA_BOARD_Z]                  # boards
         slabs += [((d, t, top), (x, y + dy, top / 2)) for dy in (-w / 2, w / 2)]       # sides
         slabs.append(((t, w, top), (x + d / 2, y, top / 2)))                            # back
-    _add_static_boxes(plant, "shelves", slabs, (0.55, 0.38, 0.22, 1))
+    _add_static_boxes(plant, "shelves", slabs, (0.55, 0.38, 0.22, 1), simulated=simulated)
 
 
 def _apply_srdf_filters(plant, scene_graph, panda):
@@ -187,36 +213,94 @@ def _apply_srdf_filters(plant, scene_graph, panda):
             manager.Apply(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(ga), GeometrySet(gb)))
 
 
+# Joint-level PD gains of the simulated Panda (arm gravity is compensated ideally).
+ARM_KP = (800.0, 800.0, 800.0, 800.0, 300.0, 200.0, 100.0)
+ARM_KD = (80.0, 80.0, 80.0, 80.0, 25.0, 15.0, 8.0)
+ARM_EFFORT = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)   # N m, the Panda's torque limits
+FINGER_KP, FINGER_KD, FINGER_EFFORT = 1500.0, 10.0, 40.0  # squeezes with <= 40 N (the hand's continuous 70 N)
+SIM_TIME_STEP = 0.005
+ROBOT_MODES = ("free", "planning", "simulated")
+
+
+def _add_actuators(plant, panda) -> None:
+    from pydrake.multibody.tree import PdControllerGains
+    for name, kp, kd, effort in zip(ARM_JOINTS, ARM_KP, ARM_KD, ARM_EFFORT):
+        actuator = plant.AddJointActuator(name, plant.GetJointByName(name, panda), effort)
+        actuator.set_controller_gains(PdControllerGains(p=kp, d=kd))
+    # The second finger follows the first through the URDF's mimic (a SAP coupler constraint).
+    actuator = plant.AddJointActuator(FINGER_JOINTS[0], plant.GetJointByName(FINGER_JOINTS[0], panda), FINGER_EFFORT)
+    actuator.set_controller_gains(PdControllerGains(p=FINGER_KP, d=FINGER_KD))
+
+
+def _make_pads_compliant(plant, scene_graph, panda) -> None:
+    """The rubber tips of the fingers (the URDF's lowest finger boxes) become soft hydroelastic pads."""
+    from pydrake.geometry import Box, RoleAssign
+    inspector = scene_graph.model_inspector()
+    for link in ("panda_leftfinger", "panda_rightfinger"):
+        geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link, panda))
+        boxes = [g for g in geometries if isinstance(inspector.GetShape(g), Box)]
+        tip = max(boxes, key=lambda g: inspector.GetPoseInFrame(g).translation()[2])
+        scene_graph.AssignRole(plant.get_source_id(), tip, contact_properties("pad"), RoleAssign.kReplace)
+
+
 def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_LIGHT_RIGS,
-                clutter: bool = True, distractors: bool = True) -> World:
-    """Build the task's diagram.  `light_rig_count=0` builds no renderer (planning, simulation)."""
+                clutter: bool = True, distractors: bool = True, robot: str = "free",
+                objects: bool = True) -> World:
+    """Build the task's diagram (a pydrake RobotDiagram).
+
+    `robot`: "free" — the Panda with jointed fingers, no actuators (rendering);
+    "planning" — fingers welded open, 7 DoF (IK, collision checking; objects
+    are then added to the checker as shapes, so pass `objects=False`);
+    "simulated" — PD-actuated joints and fingers, hydroelastic contact on
+    objects and finger pads, a discrete plant (SAP, `time_step` defaults to
+    5 ms); its input port `plant_panda_desired_state` takes [q; v] of the 8
+    actuated joints.  `light_rig_count=0` builds no renderer.
+    """
     from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, LightParameter, Rgba
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.multibody.plant import ContactModel, DiscreteContactApproximation
+    from pydrake.planning import RobotDiagramBuilder
 
+    if robot not in ROBOT_MODES:
+        raise ValueError(f"robot must be one of {ROBOT_MODES}, not {robot!r}")
+    simulated = robot == "simulated"
+    if simulated and time_step <= 0:
+        time_step = SIM_TIME_STEP
     layout = get_layout(task)
-    builder = DiagramBuilder()
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
-    panda = Parser(plant).AddModels(str(panda_urdf()))[0]
+    robot_builder = RobotDiagramBuilder(time_step)
+    plant, scene_graph = robot_builder.plant(), robot_builder.scene_graph()
+    if simulated:
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+        plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
+    urdf = panda_urdf_fingers_open() if robot == "planning" else panda_urdf()
+    panda = Parser(plant, "panda").AddModels(str(urdf))[0]
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), RigidTransform())
+    if simulated:
+        _add_actuators(plant, panda)
+        _make_pads_compliant(plant, scene_graph, panda)
 
-    appearance = _add_room(plant, variants=light_rig_count > 0)
+    appearance = _add_room(plant, variants=light_rig_count > 0, simulated=simulated)
     if layout.tiles:
         _add_tiles(plant, layout)
     if layout.shelves:
-        _add_shelves(plant, layout)
-    objects_instance = plant.AddModelInstance("objects")
-    objects = [_add_free_object(plant, objects_instance, spec, collision=True) for spec in layout.objects]
+        _add_shelves(plant, layout, simulated=simulated)
+    object_bodies = []
+    if objects:
+        objects_instance = plant.AddModelInstance("objects")
+        object_bodies = [_add_free_object(plant, objects_instance, spec, True, simulated=simulated)
+                         for spec in layout.objects]
     distractor_bodies = []
     if distractors and layout.distractors:
         inst = plant.AddModelInstance("distractors")
-        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_") for spec in layout.distractors]
+        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_", simulated)
+                             for spec in layout.distractors]
     clutter_bodies = []
     if clutter and any(c.clutter for c in layout.cameras.values()):
         inst = plant.AddModelInstance("clutter")
         clutter_bodies = [_add_free_object(plant, inst, spec, False, "clutter_") for spec in CLUTTER]
+    if simulated:
+        plant.set_gravity_enabled(panda, False)     # ideal gravity compensation, as on the real arm
     plant.Finalize()
     _apply_srdf_filters(plant, scene_graph, panda)
 
@@ -237,7 +321,6 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     q0[:7] = layout.rest_pose
     q0[7:] = FINGER_OPEN
     plant.SetDefaultPositions(panda, q0)
-    diagram = builder.Build()
-    return World(task, layout, diagram, plant, scene_graph, panda, objects, distractor_bodies,
+    diagram = robot_builder.Build()
+    return World(task, layout, diagram, plant, scene_graph, panda, object_bodies, distractor_bodies,
                  clutter_bodies, appearance, renderers)
-
