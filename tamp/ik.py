@@ -1,0 +1,61 @@
+"""Inverse kinematics of the pad centre: Drake InverseKinematics solved by SNOPT.
+
+Position and orientation of the TCP, plus a minimum distance to everything
+the checker knows (objects standing, the held object), so an IK answer is
+already collision-free.  A quadratic cost keeps the answer near its seed:
+neighbouring waypoints (pregrasp, grasp, lift) then lie close in joint space
+and the straight joint-space segment between them stays near the Cartesian line.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from tamp.scene import IK_DISTANCE_M, TCP_IN_HAND, PlanningScene
+
+ORIENTATION_TOL_RAD = 0.01
+POSITION_TOL_M = 0.001
+RANDOM_RESTARTS = 8
+
+
+def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
+             random_restarts: int = RANDOM_RESTARTS) -> np.ndarray | None:
+    """A configuration putting the TCP at `X_WT`, tried from each seed in turn; None if none converges.
+
+    After the given seeds, `random_restarts` seeds drawn uniformly within the
+    joint limits (the same ones every call, so lowering is deterministic).
+    Each seed is solved first without the distance constraint (~10x faster);
+    only an answer in collision is solved again with it.
+    """
+    rng = np.random.default_rng(7)
+    seeds = [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(random_restarts))]
+    for seed in seeds:
+        q = _solve(scene, X_WT, seed, None)
+        if q is not None and (not collision or scene.free(q)):
+            return q
+        if collision and q is not None:
+            q = _solve(scene, X_WT, seed, scene.ik_context)
+            if q is not None and scene.free(q):
+                return q
+    return None
+
+
+def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | None:
+    from pydrake.math import RotationMatrix
+    from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
+    from pydrake.solvers import Solve
+    plant, hand = scene.plant, scene.hand
+    ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=True)
+    p = X_WT.translation()
+    tol = np.full(3, POSITION_TOL_M)
+    ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(), p - tol, p + tol)
+    # The TCP frame is the hand frame shifted along its z: same orientation.
+    ik.AddOrientationConstraint(hand.body_frame(), RotationMatrix(), plant.world_frame(), X_WT.rotation(),
+                                ORIENTATION_TOL_RAD)
+    if distance_context is not None:
+        ik.prog().AddConstraint(MinimumDistanceLowerBoundConstraint(scene.checker, IK_DISTANCE_M, distance_context),
+                                ik.q())
+    seed = np.asarray(seed, float)
+    ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
+    ik.prog().SetInitialGuess(ik.q(), seed)
+    result = Solve(ik.prog())
+    return result.GetSolution(ik.q()) if result.is_success() else None

@@ -1,0 +1,231 @@
+"""Lower one pick-and-place action to a checked, timed Panda trajectory.
+
+Waypoints: start -> pregrasp -> grasp -> (close) -> lift -> preplace ->
+place -> (open) -> retreat -> home.  Free moves (start->pregrasp,
+lift->preplace, retreat->home) go through `plan_path`; the approach, lift,
+place and retreat are straight joint-space segments between IK solutions
+seeded from each other, checked like the rest.  Collision models per stage:
+every object standing (the pads keep >= 6.5 mm from the object they will
+squeeze, more than the padding), except that the first/last
+SUPPORT_CLEAR_M above a support are checked for the arm alone (the held
+object touches its support there).  While carried, the held
+object is part of the robot.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.layout import cell_of
+from scenes.rules import Action
+from tamp.grasps import RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Grasp, grasps_for
+from tamp.ik import solve_ik
+from tamp.motion import plan_path
+from tamp.scene import TCP_IN_HAND, ObjectPose, PlanningScene, cell_pose
+from tamp.timing import Trajectory, build_trajectory
+
+# Extra IK seeds (besides the start and home): the arm over the table, elbow up.
+EXTRA_SEEDS = ((0.0, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785), (0.0, -0.3, 0.0, -2.6, 0.0, 2.3, 0.785),
+               (0.4, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785), (-0.4, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785))
+
+
+@dataclass
+class ActionMotion:
+    action: Action
+    ok: bool
+    reason: str = ""
+    grasp: str = ""
+    object_index: int = -1
+    segments: list = field(default_factory=list)     # (name, method, path, checked collision model)
+    trajectory: Trajectory | None = None
+    planning_s: float = 0.0
+    place_pose: ObjectPose | None = None
+    candidates_tried: int = 0
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration if self.trajectory is not None else 0.0
+
+
+def object_in_cell(task: str, poses: list[ObjectPose], cell: int) -> ObjectPose | None:
+    for pose in poses:
+        if cell_of(task, pose.xyz) == cell:
+            return pose
+    return None
+
+
+def _shifted(X, dxyz):
+    from pydrake.math import RigidTransform
+    return RigidTransform(X.rotation(), X.translation() + np.asarray(dxyz, float))
+
+
+CARTESIAN_STEP_M = 0.015     # straight moves that a single joint-space edge cannot follow
+MAX_STEP_JUMP_RAD = 0.3
+MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the start of its straight moves
+
+
+def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 8):
+    """The given seeds, then a fixed set of random ones within the joint limits."""
+    rng = np.random.default_rng(11)
+    return [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(n_random))]
+
+
+def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> bool:
+    """The TCP stays within `tol_m` of the segment X_a-X_b along the joint-space path."""
+    p_a, p_b = X_a.translation(), X_b.translation()
+    d = p_b - p_a
+    for qa, qb in zip(path[:-1], path[1:]):
+        for t in np.linspace(0, 1, 6):
+            p = scene.tcp_pose(qa + (qb - qa) * t).translation()
+            s = np.clip(np.dot(p - p_a, d) / max(np.dot(d, d), 1e-12), 0, 1)
+            if np.linalg.norm(p - (p_a + s * d)) > tol_m:
+                return False
+    return True
+
+
+def _straight(scene: PlanningScene, q_a, X_a, X_b):
+    """A path from q_a (TCP at X_a) to the TCP at X_b along the Cartesian line, or None.
+
+    One IK and one joint-space edge when that edge is free and keeps the TCP
+    on the line; otherwise IK at every CARTESIAN_STEP_M, each seeded by the previous.
+    """
+    from pydrake.math import RigidTransform
+    q_a = np.asarray(q_a, float)
+    q_b = solve_ik(scene, X_b, [q_a], random_restarts=0)
+    if q_b is not None and _follows_line(scene, [q_a, q_b], X_a, X_b) and \
+            scene.edge_free(q_a, q_b) and scene.path_free_dense([q_a, q_b]):
+        return [q_a, q_b]
+    p_a, p_b = X_a.translation(), X_b.translation()
+    n = max(2, int(np.ceil(np.linalg.norm(p_b - p_a) / CARTESIAN_STEP_M)))
+    path = [q_a]
+    for k in range(1, n + 1):
+        X_k = RigidTransform(X_b.rotation(), p_a + (p_b - p_a) * k / n)
+        q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0)
+        if q_k is None or np.max(np.abs(q_k - path[-1])) > MAX_STEP_JUMP_RAD:
+            return None
+        if not (scene.edge_free(path[-1], q_k) and scene.path_free_dense([path[-1], q_k])):
+            return None
+        path.append(q_k)
+    return path
+
+
+def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start):
+    """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason)."""
+    from pydrake.math import RigidTransform
+    others = [p for p in poses if p.index != target.index]
+    u = np.asarray(grasp.approach_W)
+    up = np.array([0.0, 0.0, 1.0])
+    top = abs(u[2]) > 0.5
+    X_grasp = target.transform() @ grasp.X_OT
+    X_place = place.transform() @ grasp.X_OT
+    X_HO = RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse()
+    held = (target.index, X_HO)
+    X = {
+        "pregrasp": _shifted(X_grasp, -u * grasp.approach_m),
+        "grasp": X_grasp,
+        "clear": _shifted(X_grasp, up * SUPPORT_CLEAR_M),
+        "lift": _shifted(X_grasp, up * grasp.lift_m) if top else
+                _shifted(X_grasp, up * grasp.lift_m - u * grasp.approach_m),
+        "preplace": _shifted(X_place, -u * grasp.approach_m + (0 if top else 1) * up * SUPPORT_CLEAR_M),
+        "place_high": _shifted(X_place, up * SUPPORT_CLEAR_M),
+        "place": X_place,
+        "retreat": _shifted(X_place, -u * grasp.approach_m),
+    }
+    models = {"all": (poses, None), "others": (others, None), "held": (others, held),
+              "placed": (others + [place], None)}
+    seeds = [q_start, scene.home, *EXTRA_SEEDS]
+    q, paths = {}, {}
+
+    def anchors(name, model, extra_seeds=()):
+        """IK solutions for a contact-side waypoint, one per seed that converges (distinct ones)."""
+        found = []
+        for seed in solve_ik_seeds([*extra_seeds, *seeds], scene):
+            scene.set_objects(*models[model])
+            sol = solve_ik(scene, X[name], [seed], random_restarts=0)
+            if sol is not None and all(np.max(np.abs(sol - f)) > 0.1 for f in found):
+                found.append(sol)
+                yield sol
+                if len(found) >= MAX_ANCHORS:
+                    return
+
+    def chain(seg, a, b, model):
+        """Straight from the known waypoint a to b; stores the path in execution order."""
+        scene.set_objects(*models[model])
+        path = _straight(scene, q[a], X[a], X[b])
+        if path is None:
+            return False
+        q[b] = path[-1]
+        paths[seg] = path
+        return True
+
+    def reverse(seg):
+        paths[seg] = paths[seg][::-1]
+
+    # Phase 1: the contact-side waypoints from IK, the straight moves chained out from them.
+    for q["grasp"] in anchors("grasp", "all"):
+        if chain("approach", "grasp", "pregrasp", "all") and chain("lift_off", "grasp", "clear", "others") \
+                and chain("lift", "clear", "lift", "held"):
+            break
+    else:
+        return None, (f"no grasp configuration with a free straight approach and lift "
+                      f"({grasp.name} grasp)" if "grasp" in q else f"no collision-free IK solution for the grasp pose ({grasp.name} grasp)")
+    reverse("approach")
+    for q["place"] in anchors("place", "placed", [q["lift"]]):
+        if chain("set_down", "place", "place_high", "others") and chain("lower", "place_high", "preplace", "held") \
+                and chain("retreat", "place", "retreat", "placed"):
+            break
+    else:
+        return None, (f"no place configuration with a free straight placing move and retreat "
+                      f"({grasp.name} grasp)" if "place" in q else f"no collision-free IK solution for the place pose ({grasp.name} grasp)")
+    reverse("set_down"), reverse("lower")
+    # Phase 2: free moves between them.
+    for seg, a, b, model in (("to_pregrasp", None, "pregrasp", "all"), ("transfer", "lift", "preplace", "held"),
+                             ("to_home", "retreat", None, "placed")):
+        scene.set_objects(*models[model])
+        result = plan_path(scene, q_start if a is None else q[a], scene.home if b is None else q[b])
+        if result.path is None:
+            return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
+        paths[seg] = (result.method, result.path)
+    order = [("to_pregrasp", "all"), ("approach", "all"), ("close", None), ("lift_off", "others"),
+             ("lift", "held"), ("transfer", "held"), ("lower", "held"), ("set_down", "others"), ("open", None),
+             ("retreat", "placed"), ("to_home", "placed")]
+    segments = []
+    for seg, model in order:
+        if model is None:
+            segments.append((seg, "gripper", None, None))
+        elif isinstance(paths[seg], tuple):
+            segments.append((seg, paths[seg][0], paths[seg][1], model))
+        else:
+            segments.append((seg, "straight", paths[seg], model))
+    return segments, ""
+
+
+def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start) -> ActionMotion:
+    """Grasp, IK, motion and timing for `action` with the objects at `poses` (their true poses)."""
+    t0 = time.perf_counter()
+    task = scene.task
+    target = object_in_cell(task, poses, action.pick)
+    if target is None:
+        return ActionMotion(action, False, f"no object stands in cell {action.pick}")
+    if object_in_cell(task, poses, action.place) is not None:
+        return ActionMotion(action, False, f"cell {action.place} is occupied")
+    nominal = cell_pose(task, action.place, target.index, target.yaw)
+    place = ObjectPose(target.index, (nominal.xyz[0], nominal.xyz[1], nominal.xyz[2] + RELEASE_HEIGHT_M), target.yaw)
+    reasons = []
+    candidates = grasps_for(task, target.index)
+    for n, grasp in enumerate(candidates, 1):
+        segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start)
+        if segments is None:
+            reasons.append(reason)
+            continue
+        pieces = [("gripper", name) if method == "gripper" else ("move", path)
+                  for name, method, path, _ in segments]
+        trajectory = build_trajectory(pieces, q_start)
+        scene.set_objects(poses)
+        return ActionMotion(action, True, "", grasp.name, target.index, segments, trajectory,
+                            time.perf_counter() - t0, ObjectPose(target.index, nominal.xyz, target.yaw), n)
+    scene.set_objects(poses)
+    return ActionMotion(action, False, "; ".join(dict.fromkeys(reasons)), object_index=target.index,
+                        planning_s=time.perf_counter() - t0, candidates_tried=len(candidates))

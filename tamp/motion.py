@@ -1,0 +1,91 @@
+"""Collision-free joint-space paths: a direct edge when it is free, else OMPL's RRT-Connect.
+
+The Drake checker is OMPL's validity test; OMPL's simplifier shortcuts the
+path; every returned path is re-checked densely (DENSE_STEP_RAD) before it
+is trusted, and a path failing that re-check is planned again at a finer
+resolution.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tamp.scene import DENSE_STEP_RAD, EDGE_STEP_RAD, PlanningScene
+
+RRT_TIMEOUT_S = 3.0
+OMPL_SEED = 20221023
+_ompl_ready = False
+
+
+@dataclass
+class PathResult:
+    path: list | None            # configurations, start and goal included
+    method: str                  # "direct" | "rrt_connect" | "failed"
+    reason: str = ""
+    seconds: float = 0.0
+
+
+def _init_ompl():
+    """Quiet OMPL and seed it once (its RNG can be seeded only before the first plan)."""
+    global _ompl_ready
+    if not _ompl_ready:
+        from ompl import util as ou
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+        ou.RNG.setSeed(OMPL_SEED)
+        _ompl_ready = True
+
+
+def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad: float) -> list | None:
+    from ompl import base as ob, geometric as og
+    _init_ompl()
+    n = len(qa)
+    space = ob.RealVectorStateSpace(n)
+    bounds = ob.RealVectorBounds(n)
+    for i in range(n):
+        bounds.setLow(i, float(scene.lower[i]))
+        bounds.setHigh(i, float(scene.upper[i]))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+    checker = scene.checker
+
+    def valid(state) -> bool:
+        return bool(checker.CheckConfigCollisionFree(np.array([state[i] for i in range(n)])))
+
+    setup.setStateValidityChecker(valid)
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(resolution_rad / space.getMaximumExtent())
+    start, goal = space.allocState(), space.allocState()
+    for i in range(n):
+        start[i], goal[i] = float(qa[i]), float(qb[i])
+    setup.setStartAndGoalStates(start, goal)
+    setup.setPlanner(og.RRTConnect(info))
+    solved = setup.solve(timeout_s)
+    if not (solved and setup.haveExactSolutionPath()):
+        return None
+    setup.simplifySolution(0.5)
+    states = setup.getSolutionPath().getStates()
+    path = [np.array([s[i] for i in range(n)]) for s in states]
+    path[0], path[-1] = np.asarray(qa, float), np.asarray(qb, float)
+    return path
+
+
+def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S) -> PathResult:
+    """A path from `qa` to `qb` in the scene's current objects, or the reason there is none."""
+    import time
+    t0 = time.perf_counter()
+    qa, qb = np.asarray(qa, float), np.asarray(qb, float)
+    if not scene.free(qa):
+        return PathResult(None, "failed", "start configuration in collision", time.perf_counter() - t0)
+    if not scene.free(qb):
+        return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
+    if scene.edge_free(qa, qb) and scene.path_free_dense([qa, qb]):
+        return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0)
+    for resolution in (EDGE_STEP_RAD, DENSE_STEP_RAD):
+        path = _rrt_connect(scene, qa, qb, timeout_s, resolution)
+        if path is None:
+            return PathResult(None, "failed", f"RRT-Connect found no path in {timeout_s:.0f} s",
+                              time.perf_counter() - t0)
+        if scene.path_free_dense(path):
+            return PathResult(path, "rrt_connect", seconds=time.perf_counter() - t0)
+    return PathResult(None, "failed", "planned path failed the dense collision re-check", time.perf_counter() - t0)

@@ -1,0 +1,143 @@
+"""The planning model of one task: the 7-DoF Panda, the fixed scenery, and a collision checker.
+
+Objects are not bodies of the planning plant: they are shapes added to the
+checker where they stand (on the world frame) or where they are held (on the
+hand), so one checker serves every state of the task.  `ObjectPose` lists are
+plain data shared with the simulation, which reads them back after each action.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.layout import get_layout
+from scenes.panda import ARM_JOINTS
+from scenes.rules import get_task
+
+# Clearances (DRAKE-FACTS: at a grasp the fingertips are ~15 mm above the
+# table, so padding 0.01 + IK bound 0.01 makes every grasp infeasible).
+PADDING_M = 0.005           # checker padding between robot (and held object) and environment
+IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
+EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
+DENSE_STEP_RAD = 0.005      # the dense re-check of every finished path
+TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the panda_hand frame
+
+
+@dataclass(frozen=True)
+class ObjectPose:
+    """Where object `index` (layout order) stands: its base centre and yaw."""
+    index: int
+    xyz: tuple[float, float, float]
+    yaw: float = 0.0
+
+    def transform(self):
+        from pydrake.math import RigidTransform, RollPitchYaw
+        return RigidTransform(RollPitchYaw(0, 0, self.yaw), list(self.xyz))
+
+
+def cell_pose(task: str, cell: int, index: int, yaw: float = 0.0) -> ObjectPose:
+    """The nominal pose of an object in `cell` (shelf slots: the inner side, 6 cm from the unit's centre)."""
+    layout = get_layout(task)
+    x, y, z = (float(v) for v in layout.cells[cell])
+    if layout.shelves and cell >= 4:
+        y += layout.slot_side_offset_m * (-1.0 if y > 0 else 1.0)
+    return ObjectPose(index, (x, y, z), yaw)
+
+
+def poses_for_state(task: str, state: str) -> list[ObjectPose]:
+    """Objects 0..3 at their nominal poses in the occupied cells of `state`, in cell order."""
+    get_task(task).check_state(state)
+    return [cell_pose(task, k, i) for i, k in enumerate(k for k, c in enumerate(state) if c == "1")]
+
+
+class PlanningScene:
+    """Planning plant + SceneGraphCollisionChecker for one task; objects set per query."""
+
+    def __init__(self, task: str):
+        from pydrake.planning import SceneGraphCollisionChecker
+        from scenes.world import build_world
+        self.task = task
+        self.layout = get_layout(task)
+        self.world = build_world(task, light_rig_count=0, clutter=False, distractors=False,
+                                 robot="planning", objects=False)
+        self.plant = self.world.plant
+        self.checker = SceneGraphCollisionChecker(
+            model=self.world.diagram, robot_model_instances=[self.world.panda],
+            edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0)
+        self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
+        # One context for IK's distance constraint: the checker updates every context it
+        # made whenever shapes change, so a new one per query would slow every later query.
+        self.ik_context = self.checker.MakeStandaloneModelContext()
+        self.lower = self.plant.GetPositionLowerLimits()
+        self.upper = self.plant.GetPositionUpperLimits()
+        self.home = np.array(self.layout.rest_pose, float)
+        self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
+
+    # --- what stands where -------------------------------------------------
+    def set_objects(self, poses: list[ObjectPose], held: tuple[int, object] | None = None) -> None:
+        """Environment = `poses` (objects standing); `held` = (index, X_HO) carried by the hand.
+
+        Only the groups that change are re-added: adding a shape updates every
+        checker context and costs milliseconds.
+        """
+        from scenes.shapes import shape_parts
+        wanted = {f"object{p.index}": ("stand", p) for p in poses}
+        if held is not None:
+            wanted["held"] = ("held", held[0], tuple(np.round(held[1].GetAsMatrix34().ravel(), 9)))
+        for group in [g for g in self._groups if self._groups[g] != wanted.get(g)]:
+            self.checker.RemoveAllAddedCollisionShapes(group)
+            del self._groups[group]
+        for group, key in wanted.items():
+            if group in self._groups:
+                continue
+            if key[0] == "stand":
+                pose = key[1]
+                X_WO = pose.transform()
+                for part in shape_parts(self.layout.objects[pose.index]):
+                    if part.collision:
+                        self.checker.AddCollisionShapeToFrame(group, self.plant.world_frame(), part.shape,
+                                                              X_WO @ part.X_BG)
+            else:
+                index, X_HO = held
+                for part in shape_parts(self.layout.objects[index]):
+                    if part.collision:
+                        self.checker.AddCollisionShapeToBody(group, self.hand, part.shape, X_HO @ part.X_BG)
+            self._groups[group] = key
+
+    # --- checks --------------------------------------------------------------
+    def free(self, q) -> bool:
+        return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, float)))
+
+    def edge_free(self, qa, qb) -> bool:
+        return bool(self.checker.CheckEdgeCollisionFree(np.asarray(qa, float), np.asarray(qb, float)))
+
+    def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
+        """Every segment sampled at `step` rad (max joint displacement), endpoints included."""
+        configs = []
+        for qa, qb in zip(path[:-1], path[1:]):
+            n = max(1, int(np.ceil(np.max(np.abs(np.subtract(qb, qa))) / step)))
+            configs += [np.add(qa, (np.subtract(qb, qa)) * t) for t in np.linspace(0, 1, n + 1)]
+        return all(self.checker.CheckConfigsCollisionFree(configs)) if configs else True
+
+    def clearance(self, q) -> float:
+        """Smallest signed distance (m) from the robot to anything, padding not counted."""
+        c = self.checker.CalcRobotClearance(np.asarray(q, float), 0.5)
+        return float(np.min(c.distances())) if c.size() else 0.5
+
+    # --- kinematics ------------------------------------------------------------
+    def tcp_pose(self, q):
+        """X_W(tcp): the hand frame moved to the centre of the finger pads."""
+        from pydrake.math import RigidTransform
+        context = self.checker.plant_context()
+        self.plant.SetPositions(context, np.asarray(q, float))
+        return self.plant.EvalBodyPoseInWorld(context, self.hand) @ RigidTransform(TCP_IN_HAND)
+
+    def hand_pose(self, q):
+        context = self.checker.plant_context()
+        self.plant.SetPositions(context, np.asarray(q, float))
+        return self.plant.EvalBodyPoseInWorld(context, self.hand)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return ARM_JOINTS
