@@ -78,12 +78,12 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
         return [Part(Cylinder(r, 0.88 * h), at(0.44 * h), c),
                 Part(Cylinder(r * 0.9, 0.12 * h), at(0.94 * h), (0.85, 0.75, 0.2, 1.0))]
     if spec.kind == "pot":
+        # A lidded pot with a knob: side handles would sit where the fingers pass.
         r, h = s
-        handle = (0.1, 0.1, 0.1, 1.0)
+        dark = (0.1, 0.1, 0.1, 1.0)
         return [Part(Cylinder(r, h), at(h / 2), c),
-                Part(Box(0.03, 0.018, 0.012), at(0.85 * h, y=r + 0.012), handle),
-                Part(Box(0.03, 0.018, 0.012), at(0.85 * h, y=-r - 0.012), handle),
-                Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), handle)]
+                Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), dark),
+                Part(Cylinder(0.008, 0.012), at(h + 0.012), dark)]
     if spec.kind == "bowl":
         path = str(bowl_mesh(*s))
         return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]

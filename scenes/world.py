@@ -66,14 +66,15 @@ OBJECT_MODULUS_PA = 5e6
 PAD_MODULUS_PA = 1e6
 
 
-def contact_properties(kind: str | None):
-    """Collision properties for `kind` ("compliant", "pad", "rigid"), or plain friction when None."""
+def contact_properties(kind: str, sim_friction: float | None):
+    """Collision properties of `kind` ("compliant", "pad", "rigid") for the simulation
+    (`sim_friction` given), or plain friction for the other worlds (None)."""
     from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
                                   AddRigidHydroelasticProperties, ProximityProperties)
     from pydrake.multibody.plant import CoulombFriction
-    friction = CoulombFriction(FRICTION, FRICTION)
-    if kind is None:
-        return friction
+    if sim_friction is None:
+        return CoulombFriction(FRICTION, FRICTION)
+    friction = CoulombFriction(sim_friction, sim_friction)
     props = ProximityProperties()
     AddContactMaterial(dissipation=5.0, friction=friction, properties=props)
     if kind == "rigid":
@@ -85,7 +86,7 @@ def contact_properties(kind: str | None):
 
 
 def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = "",
-                     simulated: bool = False):
+                     sim_friction: float | None = None):
     from pydrake.geometry import Mesh
     from pydrake.math import RigidTransform
     from pydrake.multibody.tree import SpatialInertia, UnitInertia
@@ -102,7 +103,7 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
             plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
         if collision and part.collision:
             plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}",
-                                            contact_properties("compliant" if simulated else None))
+                                            contact_properties("compliant", sim_friction))
     return body
 
 
@@ -123,14 +124,14 @@ def _slabs_mesh(name: str, slabs: list[tuple[tuple, tuple]]) -> str:
     return str(out)
 
 
-def _add_static_boxes(plant, name: str, slabs, rgba, collision: bool = True, simulated: bool = False) -> None:
+def _add_static_boxes(plant, name: str, slabs, rgba, collision: bool = True, sim_friction: float | None = None) -> None:
     from pydrake.geometry import Box, Mesh
     from pydrake.math import RigidTransform
     plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_slabs_mesh(name, slabs)), name, list(rgba))
     if collision:
         for i, (size, centre) in enumerate(slabs):
             plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform(list(centre)), Box(*size),
-                                            f"{name}{i}", contact_properties("rigid" if simulated else None))
+                                            f"{name}{i}", contact_properties("rigid", sim_friction))
 
 
 def _room_mesh() -> str:
@@ -156,7 +157,7 @@ def palette(kind: str, n: int = PALETTE_SIZE) -> list[tuple[float, float, float]
     return [colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.05, s_hi), rng.uniform(lo, hi)) for _ in range(n)]
 
 
-def _add_room(plant, variants: bool, simulated: bool = False) -> dict:
+def _add_room(plant, variants: bool, sim_friction: float | None = None) -> dict:
     """Table top (collision always) and its look; with `variants`, one free body per palette colour.
 
     Changing a geometry's perception colour costs ~4 ms (Drake re-registers it
@@ -168,7 +169,7 @@ def _add_room(plant, variants: bool, simulated: bool = False) -> dict:
     (x0, x1), (y0, y1), t = TABLE["x"], TABLE["y"], TABLE["thickness"]
     top, X_top = Box(x1 - x0, y1 - y0, t), RigidTransform([(x0 + x1) / 2, (y0 + y1) / 2, -t / 2])
     plant.RegisterCollisionGeometry(plant.world_body(), X_top, top, "table_top",
-                                    contact_properties("rigid" if simulated else None))
+                                    contact_properties("rigid", sim_friction))
     if not variants:
         plant.RegisterVisualGeometry(plant.world_body(), X_top, top, "table_top", [0.6, 0.45, 0.3, 1])
         plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_room_mesh()), "room", [0.7, 0.7, 0.72, 1])
@@ -189,7 +190,7 @@ def _add_tiles(plant, layout: Layout):
                       (0.82, 0.82, 0.8, 1), collision=False)
 
 
-def _add_shelves(plant, layout: Layout, simulated: bool = False):
+def _add_shelves(plant, layout: Layout, sim_friction: float | None = None):
     d, w, t = SA_SHELF_DEPTH, SA_UNIT_WIDTH, SA_BOARD_T
     top, x = SA_BOARD_Z[-1], SA_SHELF_CENTER_X
     slabs = []
@@ -198,7 +199,7 @@ def _add_shelves(plant, layout: Layout, simulated: bool = False):
         slabs += [((d, w, t), (x, y, z - t / 2)) for z in SA_BOARD_Z]                  # boards
         slabs += [((d, t, top), (x, y + dy, top / 2)) for dy in (-w / 2, w / 2)]       # sides
         slabs.append(((t, w, top), (x + d / 2, y, top / 2)))                            # back
-    _add_static_boxes(plant, "shelves", slabs, (0.55, 0.38, 0.22, 1), simulated=simulated)
+    _add_static_boxes(plant, "shelves", slabs, (0.55, 0.38, 0.22, 1), sim_friction=sim_friction)
 
 
 def _apply_srdf_filters(plant, scene_graph, panda):
@@ -232,7 +233,7 @@ def _add_actuators(plant, panda) -> None:
     actuator.set_controller_gains(PdControllerGains(p=FINGER_KP, d=FINGER_KD))
 
 
-def _make_pads_compliant(plant, scene_graph, panda) -> None:
+def _make_pads_compliant(plant, scene_graph, panda, sim_friction: float) -> None:
     """The rubber tips of the fingers (the URDF's lowest finger boxes) become soft hydroelastic pads."""
     from pydrake.geometry import Box, RoleAssign
     inspector = scene_graph.model_inspector()
@@ -240,12 +241,12 @@ def _make_pads_compliant(plant, scene_graph, panda) -> None:
         geometries = plant.GetCollisionGeometriesForBody(plant.GetBodyByName(link, panda))
         boxes = [g for g in geometries if isinstance(inspector.GetShape(g), Box)]
         tip = max(boxes, key=lambda g: inspector.GetPoseInFrame(g).translation()[2])
-        scene_graph.AssignRole(plant.get_source_id(), tip, contact_properties("pad"), RoleAssign.kReplace)
+        scene_graph.AssignRole(plant.get_source_id(), tip, contact_properties("pad", sim_friction), RoleAssign.kReplace)
 
 
 def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_LIGHT_RIGS,
                 clutter: bool = True, distractors: bool = True, robot: str = "free",
-                objects: bool = True) -> World:
+                objects: bool = True, friction: float | None = None) -> World:
     """Build the task's diagram (a pydrake RobotDiagram).
 
     `robot`: "free" — the Panda with jointed fingers, no actuators (rendering);
@@ -253,8 +254,9 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     are then added to the checker as shapes, so pass `objects=False`);
     "simulated" — PD-actuated joints and fingers, hydroelastic contact on
     objects and finger pads, a discrete plant (SAP, `time_step` defaults to
-    5 ms); its input port `plant_panda_desired_state` takes [q; v] of the 8
-    actuated joints.  `light_rig_count=0` builds no renderer.
+    5 ms); its input port `plant_<panda instance>_desired_state` takes [q; v]
+    of the 8 actuated joints; `friction` overrides mu there (fault injection).
+    `light_rig_count=0` builds no renderer.
     """
     from pydrake.geometry import MakeRenderEngineVtk, RenderEngineVtkParams, LightParameter, Rgba
     from pydrake.math import RigidTransform
@@ -265,6 +267,7 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     if robot not in ROBOT_MODES:
         raise ValueError(f"robot must be one of {ROBOT_MODES}, not {robot!r}")
     simulated = robot == "simulated"
+    sim_friction = (FRICTION if friction is None else friction) if simulated else None
     if simulated and time_step <= 0:
         time_step = SIM_TIME_STEP
     layout = get_layout(task)
@@ -278,22 +281,22 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), RigidTransform())
     if simulated:
         _add_actuators(plant, panda)
-        _make_pads_compliant(plant, scene_graph, panda)
+        _make_pads_compliant(plant, scene_graph, panda, sim_friction)
 
-    appearance = _add_room(plant, variants=light_rig_count > 0, simulated=simulated)
+    appearance = _add_room(plant, variants=light_rig_count > 0, sim_friction=sim_friction)
     if layout.tiles:
         _add_tiles(plant, layout)
     if layout.shelves:
-        _add_shelves(plant, layout, simulated=simulated)
+        _add_shelves(plant, layout, sim_friction=sim_friction)
     object_bodies = []
     if objects:
         objects_instance = plant.AddModelInstance("objects")
-        object_bodies = [_add_free_object(plant, objects_instance, spec, True, simulated=simulated)
+        object_bodies = [_add_free_object(plant, objects_instance, spec, True, sim_friction=sim_friction)
                          for spec in layout.objects]
     distractor_bodies = []
     if distractors and layout.distractors:
         inst = plant.AddModelInstance("distractors")
-        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_", simulated)
+        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_", sim_friction)
                              for spec in layout.distractors]
     clutter_bodies = []
     if clutter and any(c.clutter for c in layout.cameras.values()):

@@ -2,9 +2,11 @@
 
 Boxes are taken from above, fingers across two faces, with four hand yaws to
 choose from (the lowering keeps the first whose whole descent is free).  The
-shelf task's objects are taken from the front with the hand horizontal: the
-only way into a shelf with a board 21 cm above, and the same grasp serves
-the table slots, so an object never needs regrasping between table and shelf.
+shelf task's objects are taken from the side with the hand nearly level
+(pitched down 20 deg: a level hand this low puts the wrist in the table):
+the only way into a shelf with a board 21 cm above.  The same grasp serves
+the table slots (entered from above there), so an object never needs
+regrasping between table and shelf.
 """
 from __future__ import annotations
 
@@ -16,7 +18,6 @@ from scenes.layout import ObjectSpec, get_layout
 
 TOP_APPROACH_M = 0.10       # pregrasp/preplace height above a top-down grasp
 FRONT_APPROACH_M = 0.13     # how far in front of a shelf grasp the hand waits (hand fully outside)
-FRONT_LIFT_M = 0.015        # lift inside the shelf before retreating
 SUPPORT_CLEAR_M = 0.015     # the last/first cm near a support are checked for the arm alone
 RELEASE_HEIGHT_M = 0.003    # an object is let go this far above its support
 FRONT_GRIP_HEIGHT_M = 0.045 # pad centre above the object's base (the hand is 6.3 cm thick)
@@ -27,16 +28,32 @@ FRONT_TILT_RAD = np.deg2rad(20)   # fingers pitched down: a level hand this low 
 
 @dataclass(frozen=True)
 class Grasp:
-    """The pad-centre (TCP) frame in the object frame, and how the hand approaches.
-
-    `approach_W`: unit vector from the pregrasp towards the grasp, in world axes
-    (the same at pick and place, since the object keeps its yaw up to the grasp's).
-    """
+    """The pad-centre (TCP) frame in the object frame (the object keeps it from pick to place)."""
     name: str
     X_OT: object            # RigidTransform
-    approach_W: tuple[float, float, float]
-    approach_m: float
-    lift_m: float           # straight lift after closing, before the approach is retraced
+
+
+@dataclass(frozen=True)
+class Approach:
+    """How the hand comes to a cell and leaves it: along `direction_W` (towards the object) for `distance_m`.
+
+    Vertical approaches leave straight up; horizontal ones (into a shelf) lift
+    SUPPORT_CLEAR_M first and then back out the way they came.
+    """
+    direction_W: tuple[float, float, float]
+    distance_m: float
+
+    @property
+    def vertical(self) -> bool:
+        return abs(self.direction_W[2]) > 0.5
+
+
+def approach_for(task: str, cell: int) -> Approach:
+    """Shelf slots are entered from the front; everything else from above."""
+    layout = get_layout(task)
+    if layout.shelves and cell >= 4:
+        return Approach((1.0, 0.0, 0.0), FRONT_APPROACH_M)
+    return Approach((0.0, 0.0, -1.0), TOP_APPROACH_M)
 
 
 def _R_from(z_axis, y_axis):
@@ -53,8 +70,7 @@ def top_grasps(spec: ObjectSpec) -> list[Grasp]:
     for k in range(4):
         yaw = k * np.pi / 2
         R = _R_from([0, 0, -1], [np.cos(yaw), np.sin(yaw), 0])
-        out.append(Grasp(f"top_yaw{k * 90}", RigidTransform(R, [0, 0, h / 2]), (0.0, 0.0, -1.0),
-                         TOP_APPROACH_M, TOP_APPROACH_M))
+        out.append(Grasp(f"top_yaw{k * 90}", RigidTransform(R, [0, 0, h / 2])))
     return out
 
 
@@ -71,8 +87,7 @@ def front_grasps(spec: ObjectSpec) -> list[Grasp]:
     out = []
     for name, y_axis in (("front", [0, 1, 0]), ("front_flipped", [0, -1, 0])):
         R = _R_from([np.cos(tilt), 0, -np.sin(tilt)], y_axis)
-        out.append(Grasp(name, RigidTransform(R, [depth, 0, FRONT_GRIP_HEIGHT_M]), (1.0, 0.0, 0.0),
-                         FRONT_APPROACH_M, FRONT_LIFT_M))
+        out.append(Grasp(name, RigidTransform(R, [depth, 0, FRONT_GRIP_HEIGHT_M])))
     return out
 
 

@@ -20,7 +20,7 @@ import numpy as np
 
 from scenes.layout import cell_of
 from scenes.rules import Action
-from tamp.grasps import RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Grasp, grasps_for
+from tamp.grasps import RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, grasps_for
 from tamp.ik import solve_ik
 from tamp.motion import plan_path
 from tamp.scene import TCP_IN_HAND, ObjectPose, PlanningScene, cell_pose
@@ -111,27 +111,29 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     return path
 
 
-def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start):
+def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start,
+               at_pick: Approach, at_place: Approach):
     """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason)."""
     from pydrake.math import RigidTransform
     others = [p for p in poses if p.index != target.index]
-    u = np.asarray(grasp.approach_W)
+    u_pick, d_pick = np.asarray(at_pick.direction_W), at_pick.distance_m
+    u_place, d_place = np.asarray(at_place.direction_W), at_place.distance_m
     up = np.array([0.0, 0.0, 1.0])
-    top = abs(u[2]) > 0.5
     X_grasp = target.transform() @ grasp.X_OT
     X_place = place.transform() @ grasp.X_OT
     X_HO = RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse()
     held = (target.index, X_HO)
     X = {
-        "pregrasp": _shifted(X_grasp, -u * grasp.approach_m),
+        "pregrasp": _shifted(X_grasp, -u_pick * d_pick),
         "grasp": X_grasp,
         "clear": _shifted(X_grasp, up * SUPPORT_CLEAR_M),
-        "lift": _shifted(X_grasp, up * grasp.lift_m) if top else
-                _shifted(X_grasp, up * grasp.lift_m - u * grasp.approach_m),
-        "preplace": _shifted(X_place, -u * grasp.approach_m + (0 if top else 1) * up * SUPPORT_CLEAR_M),
+        "lift": _shifted(X_grasp, up * d_pick) if at_pick.vertical else
+                _shifted(X_grasp, up * SUPPORT_CLEAR_M - u_pick * d_pick),
+        "preplace": _shifted(X_place, up * d_place) if at_place.vertical else
+                    _shifted(X_place, up * SUPPORT_CLEAR_M - u_place * d_place),
         "place_high": _shifted(X_place, up * SUPPORT_CLEAR_M),
         "place": X_place,
-        "retreat": _shifted(X_place, -u * grasp.approach_m),
+        "retreat": _shifted(X_place, -u_place * d_place),
     }
     models = {"all": (poses, None), "others": (others, None), "held": (others, held),
               "placed": (others + [place], None)}
@@ -216,7 +218,8 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
     reasons = []
     candidates = grasps_for(task, target.index)
     for n, grasp in enumerate(candidates, 1):
-        segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start)
+        segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
+                                      approach_for(task, action.pick), approach_for(task, action.place))
         if segments is None:
             reasons.append(reason)
             continue

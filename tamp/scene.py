@@ -18,6 +18,7 @@ from scenes.rules import get_task
 # Clearances (DRAKE-FACTS: at a grasp the fingertips are ~15 mm above the
 # table, so padding 0.01 + IK bound 0.01 makes every grasp infeasible).
 PADDING_M = 0.005           # checker padding between robot (and held object) and environment
+FINGER_PADDING_M = 0.002    # the open fingers pass 4-7 mm beside the object they will squeeze
 IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
 DENSE_STEP_RAD = 0.005      # the dense re-check of every finished path
@@ -66,6 +67,9 @@ class PlanningScene:
             model=self.world.diagram, robot_model_instances=[self.world.panda],
             edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0)
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
+        for finger in ("panda_leftfinger", "panda_rightfinger"):
+            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(
+                self.plant.GetBodyByName(finger, self.world.panda).index(), FINGER_PADDING_M)
         # One context for IK's distance constraint: the checker updates every context it
         # made whenever shapes change, so a new one per query would slow every later query.
         self.ik_context = self.checker.MakeStandaloneModelContext()

@@ -83,6 +83,8 @@ def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Tra
             for qa, qb in zip(arg[:-1], arg[1:]):
                 qa, qb = np.asarray(qa, float), np.asarray(qb, float)
                 T, s, s_dot = segment_profile(qa, qb)
+                if T <= 0.0:
+                    continue
                 n = max(1, int(np.ceil(T / SAMPLE_DT)))
                 for k in range(1, n + 1):
                     t = T * k / n

@@ -1,0 +1,172 @@
+"""Run lowered actions in a Drake physics simulation and judge them by where the objects end up.
+
+The Panda's joints track the timed trajectory under joint-level PD control
+(gravity compensated), the fingers squeeze under their own PD law, and the
+object is carried by hydroelastic contact and friction alone: no weld, no
+attachment.  After each action the objects' poses are read back and turned
+into a state string (`scenes.layout.state_from_positions`); an object that
+toppled, fell or stands between cells makes the state invalid.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.layout import cell_of, state_from_positions
+from scenes.panda import FINGER_OPEN
+from tamp.scene import ObjectPose, cell_pose
+from tamp.timing import Trajectory
+
+SETTLE_S = 0.3              # simulated after each action before the verdict
+TOPPLED_DEG = 20.0          # an object leaning more than this has toppled
+RECORD_PERIOD_S = 0.04      # meshcat replay frame period (25 frames/s)
+
+
+@dataclass
+class Faults:
+    """Deliberate faults, for tests and benchmarks: the verdict must catch what they cause."""
+    fingers_stay_open: bool = False     # the gripper ignores "close"
+    open_early_s: float | None = None   # the fingers open this long after closing (a slip)
+    friction: float | None = None       # contact friction override (e.g. 0.01: nothing can be held)
+
+
+@dataclass
+class ObjectReading:
+    index: int
+    xyz: tuple[float, float, float]
+    yaw: float
+    tilt_deg: float
+    cell: int | None
+
+
+@dataclass
+class SimulationResult:
+    state: str | None                   # None: not a valid state (toppled, fallen, between cells)
+    readings: list[ObjectReading] = field(default_factory=list)
+    sim_time_s: float = 0.0
+    wall_s: float = 0.0
+    problems: list[str] = field(default_factory=list)
+
+    def poses(self) -> list[ObjectPose]:
+        return [ObjectPose(r.index, r.xyz, r.yaw) for r in self.readings]
+
+
+class Simulation:
+    """One task's simulated world, stepped through trajectories one action at a time."""
+
+    def __init__(self, task: str, *, meshcat=None, faults: Faults | None = None):
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+        from pydrake.systems.analysis import Simulator
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import TrajectorySource
+        from pydrake.trajectories import PiecewisePolynomial
+        from scenes.world import build_world
+        self.task = task
+        self.faults = faults or Faults()
+        builder = DiagramBuilder()
+        self.world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False,
+                                 friction=self.faults.friction)
+        builder.AddSystem(self.world.diagram)
+        self.source = builder.AddSystem(TrajectorySource(PiecewisePolynomial(np.zeros((8, 1))), 1))
+        panda_name = self.world.plant.GetModelInstanceName(self.world.panda)
+        builder.Connect(self.source.get_output_port(),
+                        self.world.diagram.GetInputPort(f"plant_{panda_name}_desired_state"))
+        self.visualizer = None
+        if meshcat is not None:
+            params = MeshcatVisualizerParams(role=Role.kIllustration, publish_period=RECORD_PERIOD_S)
+            self.visualizer = MeshcatVisualizer.AddToBuilder(
+                builder, self.world.diagram.GetOutputPort("scene_graph_query"), meshcat, params)
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self.plant = self.world.plant
+        self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+
+    # --- set-up and stepping ------------------------------------------------
+    def reset(self, poses: list[ObjectPose], q_arm) -> None:
+        from pydrake.trajectories import PiecewisePolynomial
+        q = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN, FINGER_OPEN]])
+        self.plant.SetPositions(self.plant_context, self.world.panda, q)
+        self.plant.SetVelocities(self.plant_context, self.world.panda, np.zeros(len(q)))
+        for pose in poses:
+            self.plant.SetFreeBodyPose(self.plant_context, self.world.objects[pose.index], pose.transform())
+        hold = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN]]).reshape(-1, 1)
+        self.source.UpdateTrajectory(PiecewisePolynomial(hold))
+        self.context.SetTime(0.0)
+        self.simulator.Initialize()
+
+    def _gripper_command(self, trajectory: Trajectory) -> np.ndarray:
+        g = trajectory.gripper.copy()
+        if self.faults.fingers_stay_open:
+            g[:] = FINGER_OPEN
+        if self.faults.open_early_s is not None:
+            for t_event, kind in trajectory.events:
+                if kind == "close":
+                    g[trajectory.t >= t_event + self.faults.open_early_s] = FINGER_OPEN
+        return g
+
+    def run(self, trajectory: Trajectory) -> SimulationResult:
+        """Track `trajectory` from the current time, settle, and read the objects back."""
+        from pydrake.trajectories import PiecewisePolynomial
+        t0 = self.context.get_time()
+        wall = time.perf_counter()
+        g = self._gripper_command(trajectory)
+        g_dot = np.gradient(g, trajectory.t) if len(g) > 1 else np.zeros_like(g)
+        samples = np.vstack([trajectory.q.T, g[None, :]])
+        derivatives = np.vstack([trajectory.v.T, g_dot[None, :]])
+        if len(trajectory.t) < 2:      # nothing to move: hold still
+            self.source.UpdateTrajectory(PiecewisePolynomial(samples[:, :1]))
+        else:
+            self.source.UpdateTrajectory(PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives))
+        self.simulator.AdvanceTo(t0 + trajectory.duration + SETTLE_S)
+        result = self.read()
+        result.sim_time_s = trajectory.duration + SETTLE_S
+        result.wall_s = time.perf_counter() - wall
+        return result
+
+    # --- reading back --------------------------------------------------------
+    def read(self) -> SimulationResult:
+        from pydrake.math import RollPitchYaw
+        readings, problems = [], []
+        for i, body in enumerate(self.world.objects):
+            X = self.plant.EvalBodyPoseInWorld(self.plant_context, body)
+            z_axis = X.rotation().matrix()[:, 2]
+            tilt = float(np.degrees(np.arccos(np.clip(z_axis[2], -1, 1))))
+            xyz = tuple(float(v) for v in X.translation())
+            yaw = float(RollPitchYaw(X.rotation()).yaw_angle())
+            cell = cell_of(self.task, xyz) if tilt <= TOPPLED_DEG else None
+            name = self.world.layout.objects[i].name
+            if tilt > TOPPLED_DEG:
+                problems.append(f"{name} toppled ({tilt:.0f} deg)")
+            elif xyz[2] < -0.02:
+                problems.append(f"{name} fell off the table (z = {xyz[2]:.2f} m)")
+            elif cell is None:
+                problems.append(f"{name} stands between cells at ({xyz[0]:.3f}, {xyz[1]:.3f}, {xyz[2]:.3f})")
+            readings.append(ObjectReading(i, xyz, yaw, tilt, cell))
+        state = None if problems else state_from_positions(self.task, [r.xyz for r in readings])
+        if state is None and not problems:
+            problems.append("two objects in one cell")
+        return SimulationResult(state, readings, problems=problems)
+
+    def arm_positions(self) -> np.ndarray:
+        return self.plant.GetPositions(self.plant_context, self.world.panda)[:7].copy()
+
+    # --- replay ----------------------------------------------------------------
+    def start_recording(self) -> None:
+        if self.visualizer is not None:
+            self.visualizer.StartRecording(False)
+
+    def finish_recording(self) -> None:
+        if self.visualizer is not None:
+            self.visualizer.StopRecording()
+            self.visualizer.PublishRecording()
+
+
+def placement_error_m(task: str, reading: ObjectReading) -> float | None:
+    """Planar distance from the object's centre to its cell's nominal place (None when between cells)."""
+    if reading.cell is None:
+        return None
+    nominal = cell_pose(task, reading.cell, reading.index)
+    return float(np.hypot(reading.xyz[0] - nominal.xyz[0], reading.xyz[1] - nominal.xyz[1]))
