@@ -147,6 +147,44 @@ def cmd_benchmark(args) -> None:
     _emit(args, result, result["markdown"] + f"\ntables: {result['table_md']}, {result['table_csv']}; t-SNE: {result['tsne']}")
 
 
+FAULTS = ("none", "fingers-stay-open", "low-friction", "slip")
+
+
+def cmd_execute(args) -> None:
+    from scenes.rules import get_task, parse_actions
+    from tamp.execute import execute
+    from tamp.simulate import Faults
+    rules = get_task(args.task)
+    rules.check_state(args.start_state)
+    actions = parse_actions(args.actions)
+    if not actions:
+        _fail("--actions is empty: give PICK-PLACE pairs, e.g. 3-4,0-1")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out} exists and is not a folder")
+    faults = {"none": None, "fingers-stay-open": Faults(fingers_stay_open=True),
+              "low-friction": Faults(friction=0.01), "slip": Faults(open_early_s=1.0)}[args.fault]
+    result = execute(args.task, args.start_state, actions, out, html=not args.no_html, faults=faults)
+    d = result.as_dict()
+    lines = []
+    for n, a in enumerate(result.actions):
+        m = result.motions[n] if n < len(result.motions) else None
+        v = result.verdicts[n] if n < len(result.verdicts) else None
+        if m is None:
+            lines.append(f"{a}: not run")
+        elif not m.ok:
+            lines.append(f"{a}: motion failed: {m.reason}")
+        else:
+            verdict = "ok" if v and v["success"] else f"FAILED ({v['reason']})" if v else "not simulated"
+            lines.append(f"{a}: {m.grasp} grasp, {m.duration_s:.1f} s trajectory, planned in {m.planning_s:.2f} s; "
+                         f"simulated: {verdict}")
+    sim = d["simulation"]
+    lines.append(f"final state {sim['final_state']} ({'success' if result.success else 'FAILURE'}), "
+                 f"real-time factor {sim['real_time_factor']}")
+    lines.append(f"trajectory: {result.trajectory_file} (+ .csv); replay: {result.html_file or result.html_note or 'off'}")
+    _emit(args, d, "\n".join(lines))
+
+
 # -- parser -------------------------------------------------------------------------
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit 2 like every other bad input."""
@@ -245,6 +283,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="benchmark_out")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_benchmark)
+
+    s = sub.add_parser("execute", help="lower and simulate given pick-and-place actions from a start state")
+    s.add_argument("--task", required=True)
+    s.add_argument("--start-state", required=True, help="e.g. 110100100")
+    s.add_argument("--actions", required=True, help="PICK-PLACE cell pairs in order, e.g. 3-4,0-1")
+    s.add_argument("--out", default="execute_out", help="folder for trajectory.json/.csv and replay.html")
+    s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
+    s.add_argument("--fault", choices=FAULTS, default="none",
+                   help="inject a fault into the simulation (the verdict must catch it)")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_execute)
     return p
 
 
@@ -258,6 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     from learning.run import BadRun
     from scenes.rules import BadState
     args = build_parser().parse_args(argv)
+    import logging
+    logging.getLogger("drake").setLevel(logging.WARNING)    # Drake's INFO lines (meshcat port, contexts)
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
         args.func(args)
@@ -276,4 +327,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    if "ompl" in sys.modules:
+        # OMPL's nanobind bindings report reference "leaks" at interpreter exit
+        # (planner objects held by C++); every file is closed by now.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

@@ -72,6 +72,31 @@ class TaskRules:
         free = [k for k, c in enumerate(state) if c == "0"]
         return [Action(a, b) for a in occupied for b in free if self._move_allowed(state, a, b)]
 
+    def why_illegal(self, state: str, action: Action) -> str:
+        """The rule `action` breaks in `state`, in words; "" when it is legal."""
+        self.check_state(state)
+        a, b = action.pick, action.place
+        for k in (a, b):
+            if not 0 <= k < self.n_cells:
+                return f"cell {k} does not exist (cells 0-{self.n_cells - 1})"
+        if a == b:
+            return "pick and place are the same cell"
+        if state[a] == "0":
+            return f"cell {a} is empty: nothing to pick"
+        if state[b] == "1":
+            return f"cell {b} is occupied: nothing can be placed there"
+        if self._move_allowed(state, a, b):
+            return ""
+        if self.name == "box_manipulation":
+            return f"cells {a} and {b} are not neighbours: a box moves to a 4-neighbour tile"
+        if self.name == "box_stacking":
+            if a % 3 == b % 3:
+                return "pick and place are in the same column"
+            if a < 6 and state[a + 3] == "1":
+                return f"the box in cell {a} is not on top of its column (cell {a + 3} holds a box)"
+            return f"cell {b} has no box below it to stand on"
+        return "objects move between the table (slots 0-3) and the shelves (slots 4-7) only"
+
     def is_legal(self, state: str, action: Action) -> bool:
         return self.is_state(state) and action in self.legal_actions(state)
 

@@ -223,7 +223,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
         if segments is None:
             reasons.append(reason)
             continue
-        pieces = [("gripper", name) if method == "gripper" else ("move", path)
+        pieces = [("gripper", name, name) if method == "gripper" else ("move", path, name)
                   for name, method, path, _ in segments]
         trajectory = build_trajectory(pieces, q_start)
         scene.set_objects(poses)

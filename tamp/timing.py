@@ -32,6 +32,7 @@ class Trajectory:
     v: np.ndarray
     gripper: np.ndarray
     events: list = field(default_factory=list)    # (time, "close" | "open")
+    segments: list = field(default_factory=list)  # (name, t_start, t_end)
 
     @property
     def duration(self) -> float:
@@ -71,14 +72,15 @@ def segment_profile(qa, qb, v_max=None, a_max=None):
 
 
 def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Trajectory:
-    """`pieces`: ("move", [q0, q1, ...]) or ("gripper", "close" | "open"), executed in order."""
+    """`pieces`: ("move", [q0, q1, ...], name) or ("gripper", "close" | "open", name), in order."""
     t_now, q_now, g_now = 0.0, np.asarray(q_start, float), gripper_start
-    ts, qs, vs, gs, events = [0.0], [q_now], [np.zeros_like(q_now)], [g_now], []
+    ts, qs, vs, gs, events, segments = [0.0], [q_now], [np.zeros_like(q_now)], [g_now], [], []
 
     def emit(t, q, v, g):
         ts.append(t); qs.append(q); vs.append(v); gs.append(g)
 
-    for kind, arg in pieces:
+    for kind, arg, name in pieces:
+        t_begin = t_now
         if kind == "move":
             for qa, qb in zip(arg[:-1], arg[1:]):
                 qa, qb = np.asarray(qa, float), np.asarray(qb, float)
@@ -103,16 +105,18 @@ def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Tra
             g_now = target
         else:
             raise ValueError(f"unknown piece {kind!r}")
-    return Trajectory(np.array(ts), np.array(qs), np.array(vs), np.array(gs), events)
+        segments.append((name, t_begin, t_now))
+    return Trajectory(np.array(ts), np.array(qs), np.array(vs), np.array(gs), events, segments)
 
 
 def concatenate(trajectories: list[Trajectory]) -> Trajectory:
     """One trajectory after another (each starts where the previous one ended)."""
-    t, q, v, g, events, offset = [], [], [], [], [], 0.0
+    t, q, v, g, events, segments, offset = [], [], [], [], [], [], 0.0
     for n, traj in enumerate(trajectories):
         skip = 0 if n == 0 else 1        # the first sample repeats the previous end
         t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:])
         g.append(traj.gripper[skip:])
         events += [(et + offset, e) for et, e in traj.events]
+        segments += [(name, a + offset, b + offset) for name, a, b in traj.segments]
         offset += traj.duration
-    return Trajectory(np.concatenate(t), np.concatenate(q), np.concatenate(v), np.concatenate(g), events)
+    return Trajectory(np.concatenate(t), np.concatenate(q), np.concatenate(v), np.concatenate(g), events, segments)
