@@ -157,7 +157,7 @@ def palette(kind: str, n: int = PALETTE_SIZE) -> list[tuple[float, float, float]
     return [colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.05, s_hi), rng.uniform(lo, hi)) for _ in range(n)]
 
 
-def _add_room(plant, variants: bool, sim_friction: float | None = None) -> dict:
+def _add_room(plant, variants: bool, sim_friction: float | None = None, with_room: bool = True) -> dict:
     """Table top (collision always) and its look; with `variants`, one free body per palette colour.
 
     Changing a geometry's perception colour costs ~4 ms (Drake re-registers it
@@ -172,7 +172,9 @@ def _add_room(plant, variants: bool, sim_friction: float | None = None) -> dict:
                                     contact_properties("rigid", sim_friction))
     if not variants:
         plant.RegisterVisualGeometry(plant.world_body(), X_top, top, "table_top", [0.6, 0.45, 0.3, 1])
-        plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_room_mesh()), "room", [0.7, 0.7, 0.72, 1])
+        if with_room:
+            plant.RegisterVisualGeometry(plant.world_body(), RigidTransform(), Mesh(_room_mesh()), "room",
+                                         [0.7, 0.7, 0.72, 1])
         return {}
     bodies = {"table": [], "background": []}
     inst = plant.AddModelInstance("appearance")
@@ -283,7 +285,8 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
         _add_actuators(plant, panda)
         _make_pads_compliant(plant, scene_graph, panda, sim_friction)
 
-    appearance = _add_room(plant, variants=light_rig_count > 0, sim_friction=sim_friction)
+    # The room's walls are for camera images; a 3D replay looks at the robot from outside them.
+    appearance = _add_room(plant, variants=light_rig_count > 0, sim_friction=sim_friction, with_room=robot == "free")
     if layout.tiles:
         _add_tiles(plant, layout)
     if layout.shelves:

@@ -90,8 +90,9 @@ def _make_meshcat():
     try:
         from pydrake.geometry import Meshcat, MeshcatParams
         params = MeshcatParams()
-        params.port = 0 if hasattr(params, "port") else None
-        return Meshcat(params), ""
+        meshcat = Meshcat(params)
+        meshcat.SetCameraPose([1.6, -1.2, 1.0], [0.5, 0.0, 0.15])   # over the table, from the front right
+        return meshcat, ""
     except Exception as error:      # no free port, no loopback: still simulate, just without a replay
         return None, f"no meshcat replay: {error}"
 

@@ -81,3 +81,41 @@ def test_noise_and_unreachable():
     keep = ~np.isin(np.arange(len(pairs)), np.flatnonzero((pairs[:, 2] == 0) & np.isin(actions[:, 0], [3, 4])))
     rm = Roadmap.fit(z, pairs[keep], actions[keep])       # cut the 3-4 and 4-5 links
     assert rm.plan(centres[0], centres[5]) is None
+
+
+def test_a_single_stray_action_pair_makes_no_shortcut_edge():
+    z, pairs, actions, state, centres = synthetic()
+    stray = np.array([[0 * PER + 2, 5 * PER + 2, 0]])               # one "0 -> 5" pair: no such transition
+    pairs2, actions2 = np.concatenate([pairs, stray]), np.concatenate([actions, [(0, 5)]])
+    guarded = Roadmap.fit(z, pairs2, actions2)                       # default: an edge needs 2 action pairs
+    node = _node_of_state(guarded, state)
+    assert guarded.n_edges == len(EDGES) and (node[0], node[5]) not in guarded.edges
+    assert len(guarded.plan(centres[0], centres[5]).paths[0]) == 5  # the true 4-step route
+    naive = Roadmap.fit(z, pairs2, actions2, min_support=1)          # the paper's rule: any pair makes an edge
+    assert naive.n_edges == len(EDGES) + 1
+    assert naive.plan(centres[0], centres[5]).paths == [[node[0], node[5]]]
+    weak = Roadmap.fit(z, pairs, actions, min_support=4)             # every true edge has 3 pairs
+    assert weak.n_edges == 0
+
+
+def test_clustering_options_are_kept_in_the_saved_roadmap(tmp_path):
+    z, pairs, actions, state, centres = synthetic()
+    rm = Roadmap.fit(z, pairs, actions, min_cluster_size=4, min_samples=2, selection="leaf", min_support=3)
+    assert rm.n_nodes == 6 and rm.n_edges == len(EDGES)
+    rm.save(tmp_path)
+    back = Roadmap.load(tmp_path)
+    assert (back.min_cluster_size, back.min_samples, back.selection, back.min_support) == (4, 2, "leaf", 3)
+    assert back.edges == rm.edges
+
+
+def test_of_two_edges_with_one_action_the_better_supported_is_kept():
+    z, pairs, actions, state, centres = synthetic()
+    # two pairs that claim "move 0 -> 1" took state 0 to state 4: images clustered into the wrong node
+    stray = np.array([[0 * PER + 4, 4 * PER + 4, 0], [0 * PER + 5, 4 * PER + 5, 0]])
+    pairs2, actions2 = np.concatenate([pairs, stray]), np.concatenate([actions, [(0, 1), (0, 1)]])
+    rm = Roadmap.fit(z, pairs2, actions2)
+    node = _node_of_state(rm, state)
+    assert rm.n_edges == len(EDGES) and (node[0], node[4]) not in rm.edges
+    assert rm.edges[(node[0], node[1])] == {"action": (0, 1), "support": 3}
+    loose = Roadmap.fit(z, pairs2, actions2, deterministic=False)
+    assert loose.n_edges == len(EDGES) + 1 and loose.edges[(node[0], node[4])]["support"] == 2

@@ -1,0 +1,169 @@
+"""Lowering and simulation: one pick-and-place per task, executed in physics and judged by the end state."""
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from scenes.rules import Action, BadState, get_task
+from tamp.execute import check_sequence, execute
+from tamp.scene import PlanningScene, poses_for_state
+from tamp.simulate import Faults
+from tamp.timing import ACCELERATION_LIMITS, VELOCITY_LIMITS, build_trajectory, segment_profile
+
+CASES = {
+    "box_manipulation": ("110100100", [Action(1, 2)]),
+    "box_stacking": ("111100000", [Action(3, 4)]),
+    "shelf_arrangement": ("11110000", [Action(0, 4)]),
+}
+
+
+@pytest.fixture(scope="module")
+def executions(tmp_path_factory):
+    out = {}
+    for task, (state, actions) in CASES.items():
+        folder = tmp_path_factory.mktemp(task)
+        out[task] = (execute(task, state, actions, folder, html=task == "box_manipulation", log=lambda _: None),
+                     folder)
+    return out
+
+
+@pytest.mark.parametrize("task", list(CASES))
+def test_one_pick_and_place_per_task_reaches_the_expected_state_in_physics(executions, task):
+    result, _ = executions[task]
+    state, actions = CASES[task]
+    expected = get_task(task).apply(state, actions[0])
+    assert result.motions[0].ok, result.motions[0].reason
+    assert result.verdicts[0]["state"] == expected
+    assert result.final_state == expected and result.success
+    error = result.verdicts[0]["placement_error_m"]
+    assert error is not None and error < 0.01          # the object stands within 1 cm of its cell's centre
+    d = result.as_dict()
+    for key in ("actions", "motion", "simulation", "trajectory_file", "html_file", "timings", "start_state"):
+        assert key in d
+    assert set(d["simulation"]) >= {"ran", "final_state", "success"}
+    assert d["simulation"]["ran"] is True
+
+
+@pytest.mark.parametrize("task", list(CASES))
+def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
+    result, _ = executions[task]
+    motion = result.motions[0]
+    scene = PlanningScene(task)
+    poses = poses_for_state(task, CASES[task][0])
+    others = [p for p in poses if p.index != motion.object_index]
+    place = motion.place_pose
+    from pydrake.math import RigidTransform
+    from tamp.grasps import grasps_for
+    from tamp.scene import TCP_IN_HAND
+    grasp = next(g for g in grasps_for(task, motion.object_index) if g.name == motion.grasp)
+    held = (motion.object_index, RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse())
+    models = {"all": (poses, None), "others": (others, None), "held": (others, held), "placed": (others + [place], None)}
+    moves = [s for s in motion.segments if s[2] is not None]
+    assert {s[0] for s in moves} >= {"to_pregrasp", "approach", "transfer", "to_home"}
+    for name, method, path, model in moves:
+        scene.set_objects(*models[model])
+        assert scene.path_free_dense(path, step=0.002), f"{name} ({method}) collides in model {model}"
+    # The samples stay within the joint limits and the (scaled) velocity limits.
+    traj = motion.trajectory
+    assert np.all(traj.q >= scene.lower - 1e-9) and np.all(traj.q <= scene.upper + 1e-9)
+    assert np.all(np.abs(traj.v) <= VELOCITY_LIMITS + 1e-9)
+    assert np.all(np.diff(traj.t) > 0)
+
+
+def test_timing_respects_limits_and_ends_at_rest():
+    qa, qb = np.zeros(7), np.array([1.0, -0.5, 0.2, 0.0, 0.3, 0.0, -0.1])
+    T, s, s_dot = segment_profile(qa, qb)
+    assert s(0) == 0 and abs(s(T) - 1) < 1e-12 and s_dot(T) == 0
+    ts = np.linspace(0, T, 2001)
+    v = np.array([(qb - qa) * s_dot(t) for t in ts])
+    a = np.diff(v, axis=0) / np.diff(ts)[:, None]
+    assert np.all(np.abs(v) <= VELOCITY_LIMITS * 0.5 + 1e-9)
+    assert np.all(np.abs(a) <= ACCELERATION_LIMITS * 0.3 * 1.01)
+    traj = build_trajectory([("move", [qa, qb], "m"), ("gripper", "close", "close")], qa)
+    assert abs(traj.duration - T - 0.8) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
+    assert np.allclose(traj.q[-1], qb)
+
+
+def test_fault_fingers_that_do_not_close_is_caught_by_the_verdict():
+    result = execute("box_manipulation", "110100100", [Action(1, 2)], None, html=False,
+                     faults=Faults(fingers_stay_open=True), log=lambda _: None)
+    assert result.motions[0].ok
+    assert not result.success and not result.verdicts[0]["success"]
+    assert result.verdicts[0]["state"] == "110100100"          # the box never left its cell
+    assert "expected 101100100" in result.verdicts[0]["reason"]
+
+
+def test_fault_low_friction_drops_the_object_and_is_caught():
+    result = execute("box_manipulation", "110100100", [Action(1, 2)], None, html=False,
+                     faults=Faults(friction=0.01), log=lambda _: None)
+    assert not result.success and result.verdicts[0]["reason"]
+
+
+@pytest.mark.parametrize("task,state,action,words", [
+    ("box_manipulation", "110100100", Action(0, 2), "not neighbours"),
+    ("box_manipulation", "110100100", Action(2, 5), "cell 2 is empty"),
+    ("box_manipulation", "110100100", Action(0, 1), "cell 1 is occupied"),
+    ("box_stacking", "111100000", Action(0, 4), "not on top"),
+    ("box_stacking", "111100000", Action(1, 8), "no box below"),
+    ("box_stacking", "111100000", Action(3, 6), "same column"),
+    ("shelf_arrangement", "10111000", Action(0, 1), "between the table"),
+])
+def test_illegal_actions_are_refused_naming_the_rule(task, state, action, words):
+    assert words in get_task(task).why_illegal(state, action)
+    with pytest.raises(BadState, match=words):
+        check_sequence(task, state, [action])
+
+
+def test_execute_cli_refuses_bad_input_in_one_line(tmp_path):
+    cases = [
+        (["--task", "box_manipulation", "--start-state", "110100100", "--actions", "1-2,0-2"], "action 2"),
+        (["--task", "box_manipulation", "--start-state", "11010010", "--actions", "1-2"], "9 characters"),
+        (["--task", "box_manipulation", "--start-state", "110100100", "--actions", "1to2"], "PICK-PLACE"),
+        (["--task", "box_stacking", "--start-state", "000111100", "--actions", "3-4"], "floats"),
+        (["--task", "nope", "--start-state", "110100100", "--actions", "1-2"], "unknown task"),
+    ]
+    for args, words in cases:
+        proc = subprocess.run([str(ROOT / ".venv/bin/python"), str(ROOT / "cli.py"), "execute", *args,
+                               "--out", str(tmp_path / "x")], capture_output=True, text=True, cwd=ROOT)
+        assert proc.returncode == 2, (args, proc.stderr)
+        lines = [line for line in proc.stderr.splitlines() if line.strip()]
+        assert len(lines) == 1 and words in lines[0], (args, proc.stderr)
+        assert not (tmp_path / "x").exists()
+
+
+def test_trajectory_export_is_documented_json_and_csv(executions):
+    result, folder = executions["box_stacking"]
+    doc = json.loads((folder / "trajectory.json").read_text())
+    assert doc["format"] == "visual-tamp trajectory v1"
+    assert doc["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
+    n = len(doc["t"])
+    assert n > 100 and len(doc["q"]) == n and len(doc["v"]) == n and len(doc["gripper"]) == n
+    assert len(doc["q"][0]) == 7
+    a = doc["actions"][0]
+    assert (a["pick"], a["place"]) == (3, 4) and a["samples"] == [0, n]
+    assert [e["command"] for e in a["gripper_events"]] == ["close", "open"]
+    assert abs(doc["duration_s"] - result.motions[0].duration_s) < 1e-6
+    rows = (folder / "trajectory.csv").read_text().splitlines()
+    assert len(rows) == n + 1 and rows[0].startswith("t,q_panda_joint1")
+
+
+def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
+    result, folder = executions["box_manipulation"]
+    html = folder / "replay.html"
+    assert result.html_file == str(html) and html.stat().st_size > 100_000
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert chromium, "Debian's chromium is needed for this test: bash scripts/setup.sh test installs it"
+    shot = tmp_path / "shot.png"
+    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                    "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
+                    "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
+                    "--window-size=800,600", "--virtual-time-budget=15000", f"--screenshot={shot}",
+                    html.as_uri()], capture_output=True, timeout=120)
+    from PIL import Image
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    # Meshcat's empty page is grey; the table top is brown and the boxes are saturated colours.
+    warm = (rgb[..., 0] - rgb[..., 2] > 40).mean()
+    assert warm > 0.02, f"only {warm:.3%} of the screenshot shows the table or objects"
