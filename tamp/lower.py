@@ -94,8 +94,7 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
     q_b = solve_ik(scene, X_b, [q_a], random_restarts=0)
-    if q_b is not None and _follows_line(scene, [q_a, q_b], X_a, X_b) and \
-            scene.edge_free(q_a, q_b) and scene.path_free_dense([q_a, q_b]):
+    if q_b is not None and _follows_line(scene, [q_a, q_b], X_a, X_b) and scene.path_free_dense([q_a, q_b]):
         return [q_a, q_b]
     p_a, p_b = X_a.translation(), X_b.translation()
     n = max(2, int(np.ceil(np.linalg.norm(p_b - p_a) / CARTESIAN_STEP_M)))
@@ -105,7 +104,7 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
         q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0)
         if q_k is None or np.max(np.abs(q_k - path[-1])) > MAX_STEP_JUMP_RAD:
             return None
-        if not (scene.edge_free(path[-1], q_k) and scene.path_free_dense([path[-1], q_k])):
+        if not scene.path_free_dense([path[-1], q_k]):
             return None
         path.append(q_k)
     return path

@@ -14,6 +14,7 @@ import numpy as np
 from tamp.scene import DENSE_STEP_RAD, EDGE_STEP_RAD, PlanningScene
 
 RRT_TIMEOUT_S = 3.0
+RRT_STEP_RAD = 0.05         # OMPL checks its edges this finely; the dense re-check decides
 OMPL_SEED = 20221023
 _ompl_ready = False
 
@@ -79,9 +80,9 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S) ->
         return PathResult(None, "failed", "start configuration in collision", time.perf_counter() - t0)
     if not scene.free(qb):
         return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
-    if scene.edge_free(qa, qb) and scene.path_free_dense([qa, qb]):
+    if scene.path_free_dense([qa, qb]):
         return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0)
-    for resolution in (EDGE_STEP_RAD, DENSE_STEP_RAD):
+    for resolution in (RRT_STEP_RAD, EDGE_STEP_RAD, DENSE_STEP_RAD):
         path = _rrt_connect(scene, qa, qb, timeout_s, resolution)
         if path is None:
             return PathResult(None, "failed", f"RRT-Connect found no path in {timeout_s:.0f} s",

@@ -1,0 +1,83 @@
+"""Motion planning over EVERY legal directed transition of each task: success rate and planning time.
+
+Each transition is lowered from its state's nominal object poses with the arm
+at home (grasp choice, IK, RRT-Connect where a direct edge collides, timing).
+Prints a Markdown table; cuRobo's GPU planner reports a 0.031 s median, and
+we print our ratio to it.
+
+    .venv/bin/python benchmarks/motion_planning.py [--tasks box_manipulation,...] [--limit N] [--csv FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from scenes.rules import TASKS, get_task          # noqa: E402
+from tamp.lower import lower_action               # noqa: E402
+from tamp.scene import PlanningScene, poses_for_state   # noqa: E402
+
+CUROBO_MEDIAN_S = 0.031
+
+
+def directed_transitions(task: str) -> list:
+    rules = get_task(task)
+    return [(s, a) for s in rules.states() for a in rules.legal_actions(s)]
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--limit", type=int, default=0, help="first N transitions per task (0: all)")
+    parser.add_argument("--csv", help="write one row per transition here")
+    args = parser.parse_args()
+    rows, summary = [], []
+    for task in args.tasks.split(","):
+        cases = directed_transitions(task)
+        if args.limit:
+            cases = cases[:args.limit]
+        t0 = time.perf_counter()
+        scene = PlanningScene(task)
+        setup_s = time.perf_counter() - t0
+        times, ok, rrt, failures = [], 0, 0, []
+        for state, action in tqdm(cases, desc=task, unit="transition", file=sys.stderr):
+            motion = lower_action(scene, poses_for_state(task, state), action, scene.home)
+            times.append(motion.planning_s)
+            ok += motion.ok
+            rrt += any(s[1] == "rrt_connect" for s in motion.segments)
+            if not motion.ok:
+                failures.append(f"{state} {action}: {motion.reason}")
+            rows.append({"task": task, "state": state, "action": str(action), "ok": motion.ok,
+                         "planning_s": round(motion.planning_s, 4), "duration_s": round(motion.duration_s, 3),
+                         "grasp": motion.grasp, "reason": motion.reason})
+        t = np.array(times)
+        summary.append((task, len(cases), ok, rrt, float(np.median(t)), float(np.percentile(t, 95)), float(t.max()),
+                        setup_s))
+        for line in failures[:10]:
+            print(f"  FAILED {task} {line}", file=sys.stderr)
+    print("| task | directed transitions | motion success | with RRT-Connect | median s | p95 s | max s | "
+          "median / cuRobo 0.031 s | checker set-up s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for task, n, ok, rrt, med, p95, mx, setup in summary:
+        print(f"| {task} | {n} | {100 * ok / n:.1f} % | {rrt} | {med:.3f} | {p95:.3f} | {mx:.3f} | "
+              f"{med / CUROBO_MEDIAN_S:.1f}x | {setup:.2f} |")
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    import os
+    os._exit(code)      # skip OMPL's nanobind exit-time leak report

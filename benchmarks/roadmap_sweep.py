@@ -1,0 +1,92 @@
+"""Why a run plans badly: the encoder's ceiling, and the roadmap's settings tried on the same encodings.
+
+For a trained run it prints
+  * holdout 1-NN state accuracy (nearest training encoding, the model's metric): what the encoder allows;
+  * for each roadmap setting (HDBSCAN m, min_samples, selection method): |V|, |E|, c_e, noise share,
+    the share of holdout images whose nearest node shows their state ("node acc"), and % any / % all /
+    refused / unreachable over the same queries `cli.py evaluate` draws.
+Ground truth is read here for evaluation only.
+
+    .venv/bin/python benchmarks/roadmap_sweep.py RUN DATA [--m 5,3,2] [--min-samples 0,1,2] [--selection eom,leaf]
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from learning.dataset import load_images, load_pairs                                   # noqa: E402
+from learning.metrics import edge_correctness, load_states, node_states, planning_scores  # noqa: E402
+from learning.roadmap import Roadmap, distances                                        # noqa: E402
+from learning.run import load_run                                                      # noqa: E402
+from learning.train import encode                                                      # noqa: E402
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("run")
+    p.add_argument("data")
+    p.add_argument("--m", default="5")
+    p.add_argument("--min-samples", default="0", help="0: HDBSCAN's default (= m)")
+    p.add_argument("--selection", default="eom")
+    p.add_argument("--support", default="1", help="minimum action pairs an edge needs")
+    p.add_argument("--deterministic", default="1", help="1, 0 or 1,0: one target per node and action")
+    p.add_argument("--foreign", help="a dataset folder of another task: its images should be refused")
+    p.add_argument("--queries", type=int, default=1000)
+    args = p.parse_args()
+    run, data = Path(args.run), Path(args.data)
+    model, config = load_run(run)
+    task = config["task"]
+    enc = np.load(run / "encodings.npz", allow_pickle=False)
+    z, pairs, actions = enc["z"], enc["pairs"], enc["actions"]
+    s_train = load_states(Path(config["data"]))
+    train_states = [s_train[q] for q in enc["images"]]
+    hold = load_pairs(data / "holdout")
+    z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
+    s_hold = load_states(data / "holdout")
+    hold_states = [s_hold[q] for q in hold.paths]
+    metric = Roadmap.load(run).metric
+    nn = distances(z_hold, z, metric).argmin(axis=1)
+    acc = np.mean([hold_states[k] == train_states[n] for k, n in enumerate(nn)])
+    print(f"{config['model']} ({metric}): holdout 1-NN state accuracy {acc:.3f} over {len(z_hold)} images, "
+          f"{len(set(train_states))} train states, {len(set(hold_states))} holdout states")
+    foreign = None
+    if args.foreign:
+        fdir = Path(args.foreign) / "holdout" if (Path(args.foreign) / "holdout").exists() else Path(args.foreign) / "train"
+        foreign = encode(model, load_images(load_pairs(fdir), config["hyperparameters"]["image_size"]))
+    print("m  ms sel  sup det  |V|  |E|   c_e  noise  node_acc  refused_img  %any  %all  refused  unreach  fit_s")
+    for m in [int(x) for x in args.m.split(",")]:
+        for ms in [int(x) for x in args.min_samples.split(",")]:
+            for sel, sup, det in [(a, int(b), bool(int(c))) for a in args.selection.split(",")
+                                  for b in args.support.split(",") for c in args.deterministic.split(",")]:
+                t0 = time.perf_counter()
+                rm = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
+                                  min_support=sup, deterministic=det)
+                fit_s = time.perf_counter() - t0
+                truth = node_states(rm.labels, train_states, rm.n_nodes)
+                near = distances(z_hold, rm.centers, metric)
+                k = near.argmin(axis=1)
+                node_acc = np.mean([truth[n] == s for n, s in zip(k, hold_states)])
+                refused_img = np.mean(near[np.arange(len(k)), k] > rm.radius[k])
+                ps = planning_scores(rm, truth, z_hold, hold_states, task, args.queries, 0)
+                print(f"{m:<2} {ms:<2} {sel:<4} {sup:<3}  {int(det)}  {rm.n_nodes:>4} {rm.n_edges:>4} {edge_correctness(rm, truth, task):5.2f} "
+                      f"{(rm.labels < 0).mean():6.2f} {node_acc:9.3f} {refused_img:12.3f} {ps['pct_any']:5.1f} "
+                      f"{ps['pct_all']:5.1f} {ps['pct_refused']:8.1f} {ps['pct_unreachable']:8.1f} {fit_s:6.2f}",
+                      flush=True)
+                ratio = near[np.arange(len(k)), k] / rm.radius[k]
+                line = (f"      holdout distance/radius of the nearest node: median {np.median(ratio):.2f}, "
+                        f"p99 {np.percentile(ratio, 99):.2f}, max {ratio.max():.2f}")
+                if foreign is not None:
+                    fn = distances(foreign, rm.centers, metric)
+                    fk = fn.argmin(axis=1)
+                    fratio = fn[np.arange(len(fk)), fk] / rm.radius[fk]
+                    line += (f"; foreign images: min {fratio.min():.2f}, p5 {np.percentile(fratio, 5):.2f}, "
+                             f"median {np.median(fratio):.2f} (refused at scale 1: {np.mean(fratio > 1):.3f})")
+                print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,87 @@
+"""Physics-simulated success over random transitions per task, with real-time factor and placement error.
+
+Episodes of `--chain` random legal actions from random start states (seeded);
+each action is lowered from the objects' simulated poses and simulated
+before the next, and counts as a success when the simulated state is the one
+the task rules expect.  An episode stops at its first failure.
+
+    .venv/bin/python benchmarks/simulation.py [--transitions 50] [--chain 5] [--seed 0] [--tasks ...]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from scenes.rules import TASKS, get_task    # noqa: E402
+from tamp.execute import execute            # noqa: E402
+
+
+def random_episode(task: str, rng, length: int):
+    rules = get_task(task)
+    states = rules.states()
+    state = states[rng.integers(len(states))]
+    start, actions = state, []
+    for _ in range(length):
+        legal = rules.legal_actions(state)
+        action = legal[rng.integers(len(legal))]
+        actions.append(action)
+        state = rules.apply(state, action)
+    return start, actions
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", default=",".join(TASKS))
+    parser.add_argument("--transitions", type=int, default=50)
+    parser.add_argument("--chain", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    print("| task | transitions simulated | success | real-time factor | placement error median mm | max mm | "
+          "wall s per transition |")
+    print("|---|---|---|---|---|---|---|")
+    for task in args.tasks.split(","):
+        rng = np.random.default_rng(args.seed)
+        done = ok = 0
+        sim_time = sim_wall = 0.0
+        errors, failures = [], []
+        t0 = time.perf_counter()
+        bar = tqdm(total=args.transitions, desc=task, unit="transition", file=sys.stderr)
+        while done < args.transitions:
+            start, actions = random_episode(task, rng, min(args.chain, args.transitions - done))
+            result = execute(task, start, actions, None, html=False, log=lambda _: None)
+            for verdict in result.verdicts:
+                ok += verdict["success"]
+                if verdict["placement_error_m"] is not None:
+                    errors.append(verdict["placement_error_m"])
+            attempted = max(len(result.verdicts), len(result.motions))
+            for m, v in zip(result.motions, result.verdicts + [None] * len(result.motions)):
+                if not m.ok:
+                    failures.append(f"{start} {m.action}: motion: {m.reason}")
+                elif v is not None and not v["success"]:
+                    failures.append(f"{start} {m.action}: {v['reason']}")
+            done += attempted
+            sim_time += result.sim_time_s
+            sim_wall += result.sim_wall_s
+            bar.update(attempted)
+        bar.close()
+        wall = time.perf_counter() - t0
+        e = np.array(errors) * 1000
+        print(f"| {task} | {done} | {100 * ok / done:.1f} % | {sim_time / sim_wall:.2f} | "
+              f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
+        for line in failures[:10]:
+            print(f"  FAILED {task} {line}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    code = main()
+    sys.stdout.flush()
+    import os
+    os._exit(code)      # skip OMPL's nanobind exit-time leak report
