@@ -25,6 +25,8 @@ PAPER = {
     "gamma": (2500.0, 2500.0, "final weight of the PC loss in PC-VAE"),
     "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance"),
     "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
+    "min_edge_support": (2, 1, "action pairs a roadmap edge needs; with 1, single mis-clustered images made "
+                                "shortcut edges (BM_st, 10000 tuples: c_e 0.97 -> 1.00, % any 88 -> 94)"),
     "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
 }
 
@@ -54,6 +56,10 @@ class TrainConfig:
     tau: float = 0.1
     latent_relu: bool = False          # the paper's FC(x4, 12, relu): --latent-relu (see PAPER)
     min_cluster_size: int = 5          # HDBSCAN m of the roadmap (paper: 5 in simulation, 2 real data)
+    min_samples: int | None = None     # HDBSCAN min_samples; None: = min_cluster_size (HDBSCAN's default)
+    cluster_selection: str = "eom"     # HDBSCAN cluster_selection_method, "eom" or "leaf"
+    min_edge_support: int = 2          # action pairs a roadmap edge needs (paper: 1; see PAPER)
+    deterministic_actions: bool = True  # of a node's edges with the same recorded action keep the best supported
     extra: dict = field(default_factory=dict)
 
     def resolved(self, task: str) -> "TrainConfig":

@@ -3,7 +3,11 @@
     Phase 1  reference graph: the encodings of the (non-augmented) training tuples, action pairs as edges
     Phase 2  HDBSCAN clustering of the encodings, minimum cluster size m (paper: 5 in simulation, 2 real data)
     Phase 3  one node per cluster; an edge where action pairs join two clusters, carrying the majority
-             recorded action and how many pairs support it; noise points (label -1) join no node
+             recorded action and how many pairs support it; noise points (label -1) join no node.
+             An edge needs at least `min_support` (default 2) action pairs: a single pair is as often one
+             mis-clustered image as a transition, and such shortcut edges break shortest paths.  And as
+             actions are deterministic, of several edges of one node with the same recorded action only the
+             best supported one is kept (`deterministic`).
 
 Planning encodes start and goal, takes the nearest node of each (by the latent distance the model trained
 with) and returns all shortest paths with their actions.  A start or goal farther from its nearest node
@@ -43,6 +47,21 @@ def metric_for(model: str) -> str:
     return {"pc-ae": "l1", "pc-vae": "l1", "pc-siamese": "l1", "ce-siamese": "cosine"}.get(model, "l2")
 
 
+def _one_target_per_action(edges: dict) -> dict:
+    """Keep, for every node and recorded action, only the edge with the most support (ties: lower node id).
+
+    An undirected edge survives only if it wins in both directions.  The losers come from images clustered
+    into the wrong node: a real action from one state has one outcome.
+    """
+    best: dict[tuple, int] = {}
+    for (u, v), e in sorted(edges.items()):
+        key = (u, e["action"])
+        if key not in best or e["support"] > edges[(u, best[key])]["support"]:
+            best[key] = v
+    losers = {frozenset(uv) for uv, e in edges.items() if best[(uv[0], e["action"])] != uv[1]}
+    return {uv: e for uv, e in edges.items() if frozenset(uv) not in losers}
+
+
 @dataclass
 class Refusal:
     which: str          # "start" or "goal"
@@ -71,17 +90,32 @@ class Roadmap:
     edges: dict = field(default_factory=dict)   # (u, v) -> {"action": (pick, place), "support": n}, both directions
     metric: str = "l2"
     min_cluster_size: int = 5
+    min_samples: int | None = None
+    selection: str = "eom"
+    min_support: int = 2
+    deterministic: bool = True
+    _graph: object = field(default=None, repr=False, compare=False)
 
     # -- fitting -----------------------------------------------------------------------
     @classmethod
     def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray, min_cluster_size: int = 5,
-            metric: str = "l2") -> "Roadmap":
-        """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place."""
+            metric: str = "l2", min_samples: int | None = None, selection: str = "eom",
+            min_support: int = 2, deterministic: bool = True) -> "Roadmap":
+        """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place.
+
+        `min_samples` (HDBSCAN's k of the core distance; None: = min_cluster_size) and `selection`
+        ("eom" or "leaf", HDBSCAN's cluster_selection_method) tune the clustering beyond m.
+        `min_support`: an edge needs at least this many action pairs (one pair can be a single
+        mis-clustered image rather than a transition).
+        `deterministic`: actions are deterministic (one action from one state leads to one state), so where
+        several edges of a node carry the same action only the best supported one is kept.
+        """
         import hdbscan
         z = np.asarray(z, dtype=np.float64)
         hdb_metric = {"l1": "manhattan", "l2": "euclidean", "cosine": "euclidean"}[metric]
         points = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12) if metric == "cosine" else z
-        labels = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, metric=hdb_metric).fit_predict(points)
+        labels = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, min_samples=min_samples, metric=hdb_metric,
+                                 cluster_selection_method=selection).fit_predict(points)
         n_nodes = int(labels.max()) + 1 if len(labels) else 0
         centers = np.stack([z[labels == k].mean(axis=0) for k in range(n_nodes)]) if n_nodes else np.zeros((0, z.shape[1]))
         spread = np.array([np.percentile(distances(z[labels == k], centers[k:k + 1], metric)[:, 0], 95)
@@ -95,8 +129,12 @@ class Roadmap:
                 continue
             votes.setdefault((a, b), Counter())[(int(pick), int(place))] += 1
             votes.setdefault((b, a), Counter())[(int(place), int(pick))] += 1     # actions are reversible
-        edges = {uv: {"action": c.most_common(1)[0][0], "support": int(sum(c.values()))} for uv, c in votes.items()}
-        return cls(centers, radius, labels.astype(np.int64), edges, metric, min_cluster_size)
+        edges = {uv: {"action": c.most_common(1)[0][0], "support": int(sum(c.values()))} for uv, c in votes.items()
+                 if sum(c.values()) >= min_support}
+        if deterministic:
+            edges = _one_target_per_action(edges)
+        return cls(centers, radius, labels.astype(np.int64), edges, metric, min_cluster_size, min_samples, selection,
+                   min_support, deterministic)
 
     # -- graph -------------------------------------------------------------------------
     @property
@@ -109,11 +147,14 @@ class Roadmap:
         return len({tuple(sorted(uv)) for uv in self.edges})
 
     def graph(self):
+        """The undirected networkx graph, built once (queries reuse it)."""
         import networkx as nx
-        g = nx.Graph()
-        g.add_nodes_from(range(self.n_nodes))
-        g.add_edges_from({tuple(sorted(uv)) for uv in self.edges})
-        return g
+        if self._graph is None:
+            g = nx.Graph()
+            g.add_nodes_from(range(self.n_nodes))
+            g.add_edges_from({tuple(sorted(uv)) for uv in self.edges})
+            self._graph = g
+        return self._graph
 
     # -- planning ----------------------------------------------------------------------
     def nearest(self, z: np.ndarray) -> tuple[int, float]:
@@ -155,6 +196,8 @@ class Roadmap:
         atomic_write(folder / "roadmap.npz", buffer.getvalue())
         atomic_write_json(folder / "roadmap.json", {
             "version": ROADMAP_VERSION, "metric": self.metric, "min_cluster_size": self.min_cluster_size,
+            "min_samples": self.min_samples, "selection": self.selection, "min_support": self.min_support,
+            "deterministic": self.deterministic,
             "nodes": self.n_nodes, "edges": self.n_edges, "radius_scale": RADIUS_SCALE,
             "directed_edges": [{"u": u, "v": v, "pick": e["action"][0], "place": e["action"][1],
                                 "support": e["support"]} for (u, v), e in sorted(self.edges.items())]})
@@ -167,4 +210,5 @@ class Roadmap:
         edges = {(e["u"], e["v"]): {"action": (e["pick"], e["place"]), "support": e["support"]}
                  for e in meta["directed_edges"]}
         return cls(arrays["centers"], arrays["radius"], arrays["labels"], edges, meta["metric"],
-                   meta["min_cluster_size"])
+                   meta["min_cluster_size"], meta.get("min_samples"), meta.get("selection", "eom"),
+                   meta.get("min_support", 1), meta.get("deterministic", False))

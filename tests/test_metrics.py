@@ -30,8 +30,9 @@ def _chain_roadmap(chain, per=10):
     z = np.concatenate([c + rng.normal(0, 0.1, (per, 12)) for c in centres])
     state_of = [chain[k] for k in range(len(chain)) for _ in range(per)]
     pairs = [(k * per, k * per + 1, 1) for k in range(len(chain))]
-    pairs += [(k * per + 2, (k + 1) * per + 3, 0) for k in range(len(chain) - 1)]
-    actions = [(-1, -1)] * len(chain) + [(k, k + 1) for k in range(len(chain) - 1)]
+    # two action pairs a transition: a roadmap edge needs two (Roadmap.fit's min_support)
+    pairs += [(k * per + n, (k + 1) * per + n + 1, 0) for k in range(len(chain) - 1) for n in (2, 4)]
+    actions = [(-1, -1)] * len(chain) + [(k, k + 1) for k in range(len(chain) - 1) for _ in (2, 4)]
     return Roadmap.fit(z, np.array(pairs), np.array(actions)), z, state_of, centres
 
 
