@@ -104,6 +104,8 @@ def cmd_train(args) -> None:
                                                        "base_channels", "min_cluster_size") if getattr(args, k) is not None},
                       latent_relu=args.latent_relu)
     summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
+    from learning.nodes import describe_nodes
+    describe_nodes(args.out, args.data)     # what plan needs without the dataset: believed states, thumbnails
     rm = summary["roadmap"]
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
                          f"on {summary['training']} tuples ({summary['augmented']} augmented); roadmap: {rm['nodes']} "
@@ -183,6 +185,50 @@ def cmd_execute(args) -> None:
                  f"real-time factor {sim['real_time_factor']}")
     lines.append(f"trajectory: {result.trajectory_file} (+ .csv); replay: {result.html_file or result.html_note or 'off'}")
     _emit(args, d, "\n".join(lines))
+
+
+def _plan_summary(doc: dict) -> str:
+    sim = doc["simulation"]
+    actions = ", ".join(f"{a['pick']}-{a['place']}" for a in doc["actions"]) or "none (start = goal)"
+    lines = [f"task {doc['task']}: nodes {doc['start_node']} -> {doc['goal_node']} via {doc['nodes']}",
+             f"actions: {actions}",
+             f"start state {doc['start_state']['state']} ({doc['start_state']['source']}), "
+             f"goal state {doc['goal_state']['state']} ({doc['goal_state']['source']})"]
+    if sim["ran"]:
+        final = doc.get("final_observation") or {}
+        lines.append(f"simulation: {'SUCCESS' if sim['success'] else 'FAILED'}, final state {sim['final_state']}; "
+                     f"final image in goal node: {final.get('in_goal_node')}")
+        for n, tried in enumerate(doc["paths_tried"], 1):
+            if not tried["ok"]:
+                lines.append(f"  path {n} failed: {tried['why']}")
+    else:
+        lines.append("simulation: not run (--no-sim)")
+    t = doc["timings"]
+    lines.append("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items() if not k.startswith("execute_")))
+    lines.append(f"storyboard: {doc['storyboard_file']}; replay: {doc['html_file']}; trajectory: {doc['trajectory_file']}")
+    lines += [f"note: {n}" for n in doc["notes"]]
+    return "\n".join(lines)
+
+
+def cmd_plan(args) -> None:
+    from pipeline.plan import plan
+    if args.task and args.run:
+        _fail("give --task or --run, not both")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        _fail(f"--out {out} exists and is not a folder")
+    doc = plan(args.start, args.goal, task=args.task, run=args.run, out=out, sim=not args.no_sim,
+               html=not args.no_html, seed=args.seed)
+    _emit(args, doc, _plan_summary(doc))
+
+
+def cmd_demo(args) -> None:
+    from pipeline.demo import demo
+    from scenes.rules import get_task
+    get_task(args.task)
+    doc = demo(args.task, args.seed, args.out)
+    _emit(args, doc, f"demo: rendered {doc['demo']['start_png']} (state {doc['demo']['true_start']}) and "
+                     f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc))
 
 
 # -- parser -------------------------------------------------------------------------
@@ -294,6 +340,25 @@ def build_parser() -> argparse.ArgumentParser:
                    help="inject a fault into the simulation (the verdict must catch it)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_execute)
+
+    s = sub.add_parser("plan", help="from a start and a goal image to a simulated, verified execution")
+    s.add_argument("--start", required=True, help="start image (PNG or JPEG)")
+    s.add_argument("--goal", required=True, help="goal image (PNG or JPEG)")
+    s.add_argument("--task", help="use the shipped default model of this task")
+    s.add_argument("--run", help="use this run folder (from train)")
+    s.add_argument("--out", default="plan_out", help="folder for plan.json, trajectories, replay, storyboard")
+    s.add_argument("--no-sim", action="store_true", help="stop after the roadmap (no lowering, no simulation)")
+    s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
+    s.add_argument("--seed", type=int, default=0, help="camera factors of the final check render")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_plan)
+
+    s = sub.add_parser("demo", help="render a random start and goal, plan and execute on the shipped default")
+    s.add_argument("--task", default="box_manipulation")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--out", default="demo_out")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_demo)
     return p
 
 
@@ -305,6 +370,8 @@ def main(argv: list[str] | None = None) -> int:
     from learning.collect import BadInput as CollectBadInput
     from learning.dataset import BadDataset
     from learning.run import BadRun
+    from pipeline.observation import BadImage
+    from pipeline.plan import PlanRefused
     from scenes.rules import BadState
     args = build_parser().parse_args(argv)
     import logging
@@ -312,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
         args.func(args)
-    except (BadInput, CollectBadInput, BadState, BadDataset, BadRun) as e:
+    except (BadInput, CollectBadInput, BadState, BadDataset, BadRun, BadImage, PlanRefused) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -1,0 +1,261 @@
+"""`plan`: from a start and a goal image to a proven execution (the product's main job).
+
+1. read both images; pick the run (`--run`, the shipped default of `--task`,
+   or the default whose roadmap the images fit best);
+2. encode them, take their roadmap nodes, refuse images that look like no
+   known state (the roadmap's refusal radius);
+3. all shortest paths -> actions; lower and simulate them (tamp) from the
+   true start state when the start PNG carries it, else from the start
+   node's believed state; try the paths in order until one succeeds;
+4. render the final simulated state with fresh camera factors, encode it
+   and check it lands in the goal node;
+5. write plan.json, the trajectories, the meshcat replay and a storyboard.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.observation import BadImage, Observation, model_input, read_observation
+from scenes.files import atomic_write_json
+from scenes.rules import Action, get_task
+
+DEFAULTS_DIR = Path(__file__).resolve().parents[1] / "models"
+MAX_PATHS_TRIED = 5
+DATASET_IMAGE_PX = 256
+
+
+class PlanRefused(ValueError):
+    """An input the planner cannot use (exit 2): far from every node, other task, unreachable goal."""
+
+
+@dataclass
+class LoadedRun:
+    path: Path
+    task: str
+    model: object
+    config: dict
+    roadmap: object
+    nodes: list             # nodes.json entries (believed state, image)
+
+    def encode(self, observations: list[Observation]) -> np.ndarray:
+        from learning.train import encode
+        size = self.config["hyperparameters"]["image_size"]
+        return encode(self.model, np.stack([model_input(o, size) for o in observations]))
+
+
+def default_run(task: str) -> Path:
+    return DEFAULTS_DIR / task
+
+
+def load_planning_run(path: str | Path) -> LoadedRun:
+    from learning.nodes import load_nodes
+    from learning.roadmap import Roadmap
+    from learning.run import BadRun, load_run
+    path = Path(path)
+    model, config = load_run(path)
+    if not (path / "roadmap.json").exists():
+        raise BadRun(f"run {path} has no roadmap (roadmap.json); train it again")
+    nodes = load_nodes(path)
+    roadmap = Roadmap.load(path)
+    if len(nodes) != roadmap.n_nodes:
+        raise BadRun(f"run {path} has no nodes.json matching its roadmap (train writes it)")
+    return LoadedRun(path, config["task"], model, config, roadmap, nodes)
+
+
+def _fit(run: LoadedRun, z: np.ndarray) -> float:
+    """How well an encoding fits the roadmap: distance to the nearest node over that node's radius."""
+    node, dist = run.roadmap.nearest(z)
+    return dist / float(run.roadmap.radius[node]) if node >= 0 else float("inf")
+
+
+def choose_run(start: Observation, goal: Observation, task: str | None, run: str | None, notes: list) -> LoadedRun:
+    if run is not None:
+        loaded = load_planning_run(run)
+        if task is not None and task != loaded.task:
+            raise PlanRefused(f"--run {run} is a {loaded.task} model, not {task}")
+        return loaded
+    if task is not None:
+        get_task(task)
+        return load_planning_run(default_run(task))
+    candidates = []
+    for folder in sorted(DEFAULTS_DIR.iterdir()) if DEFAULTS_DIR.exists() else []:
+        if (folder / "config.json").exists():
+            loaded = load_planning_run(folder)
+            z = loaded.encode([start, goal])
+            candidates.append((_fit(loaded, z[0]), _fit(loaded, z[1]), loaded))
+    if not candidates:
+        raise PlanRefused("no shipped default runs found (models/); give --run RUN")
+    by_start = min(candidates, key=lambda c: c[0])
+    by_goal = min(candidates, key=lambda c: c[1])
+    if by_start[0] > 1 and by_goal[1] > 1:
+        raise PlanRefused("neither image looks like a state of any task the shipped models know")
+    if by_start[2].task != by_goal[2].task and by_start[0] <= 1 and by_goal[1] <= 1:
+        raise PlanRefused(f"start and goal show different tasks ({by_start[2].task} and {by_goal[2].task})")
+    chosen = by_start[2] if by_start[0] <= by_goal[1] else by_goal[2]
+    notes.append(f"recognised task {chosen.task}: using the shipped default run {chosen.path.name}")
+    return chosen
+
+
+def _state_of(obs: Observation, task: str) -> str | None:
+    """The true state `render` wrote into a PNG of this task, if any (simulation set-up only)."""
+    if obs.text.get("task") == task and get_task(task).is_state(obs.text.get("state", "")):
+        return obs.text["state"]
+    return None
+
+
+def _check_actions(task: str, state: str, actions: list[Action]) -> str:
+    rules = get_task(task)
+    for n, action in enumerate(actions, 1):
+        problem = rules.why_illegal(state, action) if rules.is_state(state) else f"state {state} is not valid"
+        if problem:
+            return f"action {n} ({action}) is illegal in state {state}: {problem}"
+        state = rules.apply(state, action)
+    return ""
+
+
+def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str | None = None,
+         out: str | Path = "plan_out", sim: bool = True, html: bool = True, seed: int = 0, log=None) -> dict:
+    """Plan (and unless `sim` is False, lower, simulate and verify); returns plan.json's content."""
+    import sys
+    log = log or (lambda text: print(text, file=sys.stderr))
+    timings, notes = {}, []
+    t_all = time.perf_counter()
+    t0 = time.perf_counter()
+    start = read_observation(start_path, "start")
+    goal = read_observation(goal_path, "goal")
+    notes += start.notes + goal.notes
+    timings["read_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loaded = choose_run(start, goal, task, run, notes)
+    task = loaded.task
+    size = loaded.config["hyperparameters"]["image_size"]
+    for obs, role in ((start, "start"), (goal, "goal")):
+        if obs.rgb.shape[0] != DATASET_IMAGE_PX:
+            notes.append(f"{role} image {obs.rgb.shape[0]}x{obs.rgb.shape[0]} resized to the model's {size}x{size} input")
+    z = loaded.encode([start, goal])
+    timings["encode_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = loaded.roadmap.plan(z[0], z[1])
+    timings["roadmap_s"] = time.perf_counter() - t0
+    from learning.roadmap import Refusal
+    if isinstance(result, Refusal):
+        path = start.path if result.which == "start" else goal.path
+        raise PlanRefused(f"{result.which} image {path} looks like no known state of {task}: it is "
+                          f"{result.distance:.3g} from the nearest roadmap node, beyond that node's radius "
+                          f"{result.radius:.3g}")
+    if result is None:
+        raise PlanRefused(f"the goal is not reachable in the {task} roadmap from the start's node "
+                          f"(the nodes lie in different components)")
+    believed = [n["believed_state"] for n in loaded.nodes]
+    true_start, true_goal = _state_of(start, task), _state_of(goal, task)
+    start_state = true_start or believed[result.start_node]
+    goal_state = true_goal or believed[result.goal_node]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "task": task, "run": str(loaded.path), "start_node": result.start_node, "goal_node": result.goal_node,
+        "start_state": {"state": start_state, "source": "png" if true_start else "believed (start node)"},
+        "goal_state": {"state": goal_state, "source": "png" if true_goal else "believed (goal node)"},
+        "paths_found": len(result.paths), "nodes": result.paths[0],
+        "states": [believed[k] for k in result.paths[0]],
+        "actions": [Action(*a).as_dict() for a in result.actions[0]],
+        "support": result.support[0],
+        "motion": [], "simulation": {"ran": False, "final_state": None, "success": False},
+        "trajectory_file": None, "html_file": None, "storyboard_file": None, "paths_tried": [], "notes": notes,
+    }
+    log(f"{task}: start node {result.start_node}, goal node {result.goal_node}, {len(result.paths)} shortest "
+        f"path(s) of {len(result.actions[0])} action(s); start state {start_state} ({doc['start_state']['source']})")
+    chosen = 0
+    if sim:
+        from tamp.execute import execute
+        executed = None
+        t0 = time.perf_counter()
+        for k, (nodes, actions) in enumerate(zip(result.paths[:MAX_PATHS_TRIED], result.actions[:MAX_PATHS_TRIED])):
+            acts = [Action(*a) for a in actions]
+            problem = _check_actions(task, start_state, acts)
+            if problem:
+                doc["paths_tried"].append({"nodes": nodes, "actions": [a.as_dict() for a in acts], "ok": False,
+                                           "why": f"by the task rules: {problem}"})
+                log(f"path {k + 1}: refused by the task rules: {problem}")
+                continue
+            executed = execute(task, start_state, acts, out, html=html, log=log)
+            reached = executed.success and executed.final_state == goal_state
+            why = "" if reached else (
+                "; ".join(v["reason"] for v in executed.verdicts if v["reason"]) or
+                "; ".join(m.reason for m in executed.motions if m.reason) or
+                f"ended in {executed.final_state}, not the goal {goal_state}")
+            doc["paths_tried"].append({"nodes": nodes, "actions": [a.as_dict() for a in acts], "ok": reached,
+                                       "why": why})
+            if reached:
+                chosen = k
+                break
+            log(f"path {k + 1} failed: {why}")
+        timings["execute_s"] = time.perf_counter() - t0
+        if executed is not None:
+            d = executed.as_dict()
+            doc.update({"nodes": result.paths[chosen], "states": [believed[n] for n in result.paths[chosen]],
+                        "actions": d["actions"], "support": result.support[chosen], "motion": d["motion"],
+                        "simulation": d["simulation"], "trajectory_file": d["trajectory_file"],
+                        "html_file": d["html_file"]})
+            for key, value in d["timings"].items():
+                timings[f"execute_{key}"] = value
+            doc["simulation"]["reached_goal_state"] = executed.final_state == goal_state
+            if executed.final_state is not None:
+                t0 = time.perf_counter()
+                doc["final_observation"] = _final_check(loaded, executed.final_state, start, seed, out,
+                                                        result.goal_node)
+                timings["final_check_s"] = time.perf_counter() - t0
+                doc["simulation"]["success"] = bool(executed.success and executed.final_state == goal_state)
+    t0 = time.perf_counter()
+    doc["storyboard_file"] = _write_storyboard(loaded, doc, start, goal, out)
+    timings["storyboard_s"] = time.perf_counter() - t0
+    timings["total_s"] = time.perf_counter() - t_all
+    doc["timings"] = {k: round(v, 3) for k, v in timings.items()}
+    atomic_write_json(out / "plan.json", doc)
+    return doc
+
+
+def _final_check(loaded: LoadedRun, state: str, start: Observation, seed: int, out: Path, goal_node: int) -> dict:
+    """Render the simulated end state as the camera would see it (fresh factors), encode, find its node."""
+    from scenes.images import write_png
+    from scenes.observe import Renderer, render_seeded
+    rules = get_task(loaded.task)
+    view = start.text.get("view") if start.text.get("view") in rules.views else rules.views[0]
+    import json
+    meta_path = loaded.path / "meta.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    distractors = int(meta.get("distractors", 0) or 0)
+    rgb, _ = render_seeded(Renderer(loaded.task), state, view, seed + 7919, distractors)
+    path = out / "final.png"
+    write_png(path, rgb, {"task": loaded.task, "state": state, "view": view})
+    obs = Observation(str(path), rgb)
+    z = loaded.encode([obs])[0]
+    node, dist = loaded.roadmap.nearest(z)
+    inside = bool(node >= 0 and dist <= loaded.roadmap.radius[node])
+    return {"image": str(path), "node": node if inside else None, "in_goal_node": bool(inside and node == goal_node),
+            "distance": round(float(dist), 5)}
+
+
+def _write_storyboard(loaded: LoadedRun, doc: dict, start: Observation, goal: Observation, out: Path) -> str:
+    from pipeline.storyboard import storyboard
+    from scenes.images import read_rgb
+    panels = [(start.rgb, f"start\n{doc['start_state']['state']}")]
+    for k, state in zip(doc["nodes"], doc["states"]):
+        panels.append((read_rgb(loaded.path / loaded.nodes[k]["image"]), f"node {k}\n{state}"))
+    arrows = ["start"] + [f"{a['pick']}->{a['place']}" for a in doc["actions"]]
+    final = doc.get("final_observation")
+    if final:
+        panels.append((read_rgb(final["image"]), f"simulated end\n{doc['simulation']['final_state']}"))
+        arrows.append("sim")
+    panels.append((goal.rgb, f"goal\n{doc['goal_state']['state']}"))
+    arrows.append("in goal node" if final and final.get("in_goal_node") else "=? goal")
+    path = out / "storyboard.png"
+    storyboard(panels, arrows, path)
+    return str(path)
+
+
+__all__ = ["plan", "PlanRefused", "BadImage", "default_run", "load_planning_run"]
