@@ -95,6 +95,7 @@ class Roadmap:
     min_support: int = 2
     deterministic: bool = True
     _graph: object = field(default=None, repr=False, compare=False)
+    _adj: list | None = field(default=None, repr=False, compare=False)
 
     # -- fitting -----------------------------------------------------------------------
     @classmethod
@@ -147,7 +148,7 @@ class Roadmap:
         return len({tuple(sorted(uv)) for uv in self.edges})
 
     def graph(self):
-        """The undirected networkx graph, built once (queries reuse it)."""
+        """The undirected networkx graph (for analysis; planning uses its own breadth-first search)."""
         import networkx as nx
         if self._graph is None:
             g = nx.Graph()
@@ -166,7 +167,6 @@ class Roadmap:
 
     def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = 100) -> Plan | Refusal | None:
         """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable."""
-        import networkx as nx
         ends = []
         for which, z in (("start", z_start), ("goal", z_goal)):
             node, dist = self.nearest(z)
@@ -174,17 +174,59 @@ class Roadmap:
                 return Refusal(which, dist, float(self.radius[node]) if node >= 0 else 0.0)
             ends.append(node)
         start, goal = ends
-        try:
-            paths = []
-            for path in nx.all_shortest_paths(self.graph(), start, goal):
-                paths.append(path)
-                if len(paths) >= max_paths:
-                    break
-        except nx.NetworkXNoPath:
+        paths = self.shortest_paths(start, goal, max_paths)
+        if not paths:
             return None
         actions = [[self.edges[(u, v)]["action"] for u, v in zip(p, p[1:])] for p in paths]
         support = [[self.edges[(u, v)]["support"] for u, v in zip(p, p[1:])] for p in paths]
         return Plan(start, goal, paths, actions, support)
+
+    def shortest_paths(self, start: int, goal: int, max_paths: int = 100) -> list[list[int]]:
+        """All shortest node paths start -> goal (up to `max_paths`, in a fixed order); [] when unreachable.
+
+        Breadth-first from the start, stopping at the goal's depth (so a query costs what the region
+        between start and goal costs, not the whole roadmap), then the paths read back over the
+        shortest-path predecessors.  The same paths as networkx's all_shortest_paths.
+        """
+        if start == goal:
+            return [[start]]
+        adj = self._adjacency()
+        depth, preds, frontier = {start: 0}, {start: []}, [start]
+        while frontier and goal not in depth:
+            nxt = []
+            for u in frontier:
+                du = depth[u] + 1
+                for v in adj[u]:
+                    if v not in depth:
+                        depth[v], preds[v] = du, [u]
+                        nxt.append(v)
+                    elif depth[v] == du:
+                        preds[v].append(u)
+            frontier = nxt
+        if goal not in depth:
+            return []
+        paths, stack = [], [(goal, None)]        # a path's tail as a linked list: (node, rest)
+        while stack and len(paths) < max_paths:
+            node, rest = stack.pop()
+            link = (node, rest)
+            if node == start:
+                path = []
+                while link is not None:
+                    path.append(link[0])
+                    link = link[1]
+                paths.append(path)
+                continue
+            stack.extend((p, link) for p in reversed(preds[node]))
+        return paths
+
+    def _adjacency(self) -> list[list[int]]:
+        if self._adj is None:
+            adj: list[set] = [set() for _ in range(self.n_nodes)]
+            for u, v in self.edges:
+                adj[u].add(v)
+                adj[v].add(u)
+            self._adj = [sorted(a) for a in adj]
+        return self._adj
 
     # -- files -------------------------------------------------------------------------
     def save(self, folder: str | Path) -> None:

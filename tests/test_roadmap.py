@@ -119,3 +119,24 @@ def test_of_two_edges_with_one_action_the_better_supported_is_kept():
     assert rm.edges[(node[0], node[1])] == {"action": (0, 1), "support": 3}
     loose = Roadmap.fit(z, pairs2, actions2, deterministic=False)
     assert loose.n_edges == len(EDGES) + 1 and loose.edges[(node[0], node[4])]["support"] == 2
+
+
+def test_shortest_paths_match_networkx_on_a_grid():
+    import networkx as nx
+    rng = np.random.default_rng(3)
+    g = nx.grid_2d_graph(5, 4)
+    index = {n: k for k, n in enumerate(sorted(g))}
+    edges = {}
+    for a, b in g.edges:
+        u, v = index[a], index[b]
+        edges[(u, v)] = {"action": (u, v), "support": 2}
+        edges[(v, u)] = {"action": (v, u), "support": 2}
+    rm = Roadmap(np.zeros((len(index), 2)), np.ones(len(index)), np.arange(len(index)), edges)
+    ref = nx.relabel_nodes(g, index)
+    for _ in range(20):
+        s, t = (int(x) for x in rng.integers(len(index), size=2))
+        assert sorted(rm.shortest_paths(s, t, max_paths=1000)) == sorted(nx.all_shortest_paths(ref, s, t))
+    assert len(rm.shortest_paths(0, len(index) - 1, max_paths=7)) == 7
+    lonely = Roadmap(np.zeros((3, 2)), np.ones(3), np.arange(3), {(0, 1): {"action": (0, 1), "support": 2},
+                                                                 (1, 0): {"action": (1, 0), "support": 2}})
+    assert lonely.shortest_paths(0, 2) == [] and lonely.shortest_paths(2, 2) == [[2]]
