@@ -92,13 +92,19 @@ def planning_scores(roadmap, truth, z_hold: np.ndarray, hold_states: list[str], 
             "pct_unreachable": 100.0 * unreachable / q, "queries": queries}
 
 
-def tsne_plot(z: np.ndarray, states: list[str], path: str | Path, title: str, seed: int = 0) -> None:
-    """The paper's 2-D t-SNE of the encodings, coloured by true state."""
+def tsne_plot(z: np.ndarray, states: list[str], path: str | Path, title: str, seed: int = 0,
+              max_points: int = 3000) -> None:
+    """The paper's 2-D t-SNE of the encodings, coloured by true state (a seeded random `max_points` of them
+    when there are more: t-SNE of 20000 points takes minutes on one core)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from sklearn.manifold import TSNE
     z = np.asarray(z, dtype=np.float64)
+    if len(z) > max_points:
+        keep = np.sort(np.random.default_rng(seed).choice(len(z), max_points, replace=False))
+        z, states = z[keep], [states[k] for k in keep]
+        title += f" ({max_points} of the encodings)"
     degenerate = len(z) < 3 or not np.isfinite(z).all() or z.std(axis=0).max() < 1e-9
     if degenerate:      # scikit-learn's t-SNE crashes the process on such input
         xy = np.zeros((len(z), 2))

@@ -108,3 +108,12 @@ def test_evaluate_bad_input(run, tmp_path):
     (empty / "pairs.jsonl").write_text("")
     r = run_cli("evaluate", "--run", run / "run", "--data", empty)
     assert r.returncode == 2 and "empty" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_tsne_plot_subsamples_large_sets(tmp_path):
+    rng = np.random.default_rng(0)
+    z = np.concatenate([rng.normal(c, 0.1, (60, 12)) for c in (0, 5, 10)])
+    states = ["a"] * 60 + ["b"] * 60 + ["c"] * 60
+    from learning.metrics import tsne_plot
+    tsne_plot(z, states, tmp_path / "t.png", "t", max_points=50)
+    assert (tmp_path / "t.png").stat().st_size > 1000

@@ -1,0 +1,103 @@
+"""The paper's table for one dataset family, one model at a time, with per-model epochs and reuse.
+
+`cli.py benchmark` trains every model with its default epochs (or one `--epochs` for all).  On this
+2-core CPU the reconstruction models cannot train their 30 default epochs on the 10000-20000-tuple
+datasets some families need, so this script lets each row say its epochs (`ae:3`), runs the jobs one
+after the other in this process (one thread), and reuses a run folder (and its evaluation) whose
+hyperparameters are exactly what the row asks for.  The table is `learning.benchmark`'s, so the same
+columns, bold marks, CSV and t-SNE figure as `cli.py benchmark`.
+
+    .venv/bin/python benchmarks/family_table.py --data DIR --out OUT [--models raw,pca,pc-siamese,ce-siamese,ae:3]
+        [--augment N] [--seed 0] [--queries 1000] [--title TEXT]
+
+DIR is a dataset folder that `cli.py collect` wrote (DIR/train, DIR/holdout); OUT gets runs/, table.md,
+table.csv, tsne.png and rows.json.
+"""
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from learning.benchmark import tables, tsne_figure          # noqa: E402
+from learning.config import TABLE_ROWS, TrainConfig         # noqa: E402
+
+
+def wanted(model: str, epochs, augment: int, seed: int, task: str) -> dict:
+    cfg = TrainConfig(model=model, augment=augment, seed=seed, epochs=epochs).resolved(task).to_dict()
+    cfg.pop("device")
+    return cfg
+
+
+def reusable(run: Path, hyper: dict, data: Path) -> bool:
+    try:
+        config = json.loads((run / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    have = dict(config.get("hyperparameters", {}))
+    have.pop("device", None)
+    return have == hyper and Path(config.get("data", "")).resolve() == (data / "train").resolve()
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--models", default=",".join(TABLE_ROWS), help="comma-separated, each MODEL or MODEL:EPOCHS")
+    p.add_argument("--augment", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--queries", type=int, default=1000)
+    args = p.parse_args()
+    import torch
+    torch.set_num_threads(1)
+    from learning.dataset import load_pairs
+    from learning.evaluate import evaluate_run
+    from learning.train import train_run
+    data, out = Path(args.data), Path(args.out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    task = load_pairs(data / "train").meta["task"]
+    rows, models = [], []
+    for item in args.models.split(","):
+        model, _, ep = item.partition(":")
+        epochs = int(ep) if ep else None
+        run = out / "runs" / model
+        hyper = wanted(model, epochs, args.augment, args.seed, task)
+        t0 = time.perf_counter()
+        if reusable(run, hyper, data):
+            print(f"{model}: reusing {run}", file=sys.stderr, flush=True)
+        else:
+            cfg = TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs, device="cpu")
+            train_run(str(data), cfg, str(run), force=True, progress=False)
+        config = json.loads((run / "config.json").read_text())
+        key = {"weights": config.get("weights_sha256"), "data": str(data.resolve()), "queries": args.queries,
+               "seed": args.seed, "roadmap": config.get("roadmap")}
+        cache = out / "runs" / f"{model}_eval.json"
+        cached = json.loads(cache.read_text()) if cache.exists() else {}
+        if cached.get("key") == key:
+            result = cached["result"]
+        else:
+            result = evaluate_run(str(run), str(data), args.queries, tsne=str(out / "runs" / f"{model}_tsne.png"),
+                                  seed=args.seed)
+            cache.write_text(json.dumps({"key": key, "result": result}))
+        result = {**result, "train_seconds": config.get("train_seconds"), "epochs": config["hyperparameters"]["epochs"]}
+        rows.append(result)
+        models.append(model)
+        print(f"{model}: {config['hyperparameters']['epochs']} epochs, train {config.get('train_seconds', 0):.0f} s; "
+              f"|V| {result['nodes']} |E| {result['edges']} c_e {result['c_e']:.2f} % any {result['pct_any']:.1f} "
+              f"(refused {result['pct_refused']:.1f}, noise {result['noise_share']:.2f}) "
+              f"[{time.perf_counter() - t0:.0f} s]", file=sys.stderr, flush=True)
+    md, csv_text = tables(rows, task)
+    (out / "table.md").write_text(md)
+    (out / "table.csv").write_text(csv_text)
+    (out / "rows.json").write_text(json.dumps(rows, indent=1))
+    tsne_figure(out, models)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
