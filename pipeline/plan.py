@@ -72,21 +72,48 @@ def _fit(run: LoadedRun, z: np.ndarray) -> float:
     return dist / float(run.roadmap.radius[node]) if node >= 0 else float("inf")
 
 
+def _defaults() -> list[Path]:
+    return [f for f in sorted(DEFAULTS_DIR.iterdir()) if (f / "config.json").exists()] if DEFAULTS_DIR.exists() else []
+
+
+def _other_task_check(loaded: LoadedRun, start: Observation, goal: Observation) -> None:
+    """Refuse an image that another task's shipped model recognises better than this one does.
+
+    A roadmap's radius alone can let a picture of another world through (the
+    encoder maps it somewhere); the other worlds' models are the natural judges.
+    """
+    own = loaded.encode([start, goal])
+    own_fit = [_fit(loaded, own[0]), _fit(loaded, own[1])]
+    for folder in _defaults():
+        other = load_planning_run(folder)
+        if other.task == loaded.task:
+            continue
+        z = other.encode([start, goal])
+        for k, (obs, role) in enumerate(((start, "start"), (goal, "goal"))):
+            fit = _fit(other, z[k])
+            if fit <= 1.0 and fit < own_fit[k]:
+                raise PlanRefused(f"{role} image {obs.path} looks like a {other.task} scene, not {loaded.task}")
+
+
 def choose_run(start: Observation, goal: Observation, task: str | None, run: str | None, notes: list) -> LoadedRun:
     if run is not None:
         loaded = load_planning_run(run)
         if task is not None and task != loaded.task:
             raise PlanRefused(f"--run {run} is a {loaded.task} model, not {task}")
+        _other_task_check(loaded, start, goal)
         return loaded
     if task is not None:
         get_task(task)
-        return load_planning_run(default_run(task))
+        if not (default_run(task) / "config.json").exists():
+            raise PlanRefused(f"no shipped default run for {task} (models/{task}); give --run RUN")
+        loaded = load_planning_run(default_run(task))
+        _other_task_check(loaded, start, goal)
+        return loaded
     candidates = []
-    for folder in sorted(DEFAULTS_DIR.iterdir()) if DEFAULTS_DIR.exists() else []:
-        if (folder / "config.json").exists():
-            loaded = load_planning_run(folder)
-            z = loaded.encode([start, goal])
-            candidates.append((_fit(loaded, z[0]), _fit(loaded, z[1]), loaded))
+    for folder in _defaults():
+        loaded = load_planning_run(folder)
+        z = loaded.encode([start, goal])
+        candidates.append((_fit(loaded, z[0]), _fit(loaded, z[1]), loaded))
     if not candidates:
         raise PlanRefused("no shipped default runs found (models/); give --run RUN")
     by_start = min(candidates, key=lambda c: c[0])

@@ -1,0 +1,137 @@
+"""`plan` end to end on the shipped default run: images -> nodes -> actions -> simulated execution -> checks."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+import cli
+from conftest import ROOT
+from pipeline.demo import demo_states
+
+BM = "box_manipulation"
+PLAN_KEYS = {"task", "start_node", "goal_node", "nodes", "states", "actions", "motion", "simulation",
+             "trajectory_file", "html_file", "timings"}
+
+
+def _render(task, state, path, view=None, seed=1, distractors=0):
+    from scenes.images import write_png
+    from scenes.observe import Renderer, render_seeded
+    from scenes.rules import get_task
+    view = view or get_task(task).views[0]
+    rgb, _ = render_seeded(Renderer(task), state, view, seed, distractors)
+    write_png(path, rgb, {"task": task, "state": state, "view": view})
+    return path
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("images")
+    start = _render(BM, "110100100", folder / "start.png", "top", 3)
+    goal = _render(BM, "101100100", folder / "goal.png", "side", 4)       # one action (1 -> 2) away
+    far = _render(BM, "000001111", folder / "far.png", "top", 5)
+    rng = np.random.default_rng(0)
+    from PIL import Image
+    Image.fromarray(rng.integers(0, 256, (256, 256, 3), dtype=np.uint8)).save(folder / "noise.png")
+    Image.fromarray(np.full((256, 256, 3), 128, np.uint8)).save(folder / "blank.png")
+    _render("shelf_arrangement", "11110000", folder / "shelf.png", distractors=5)
+    grey = np.asarray(Image.open(start).convert("L")).astype(np.uint16) * 257
+    Image.fromarray(grey).save(folder / "grey16.png")
+    (folder / "text.png").write_text("not an image")
+    (folder / "truncated.png").write_bytes(start.read_bytes()[:3000])
+    wide = Image.new("RGB", (640, 512), (90, 90, 90))      # the start, twice the size, with borders left and right
+    wide.paste(Image.open(start).convert("RGB").resize((512, 512)), (64, 0))
+    wide.save(folder / "wide.jpg", quality=95)
+    return folder
+
+
+def _run(capsys, *args):
+    code = cli.main(list(args))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_plan_end_to_end_executes_and_verifies_the_goal(images, tmp_path, capsys):
+    out = tmp_path / "plan"
+    code, stdout, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                             "--task", BM, "--out", str(out), "--json")
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert PLAN_KEYS <= set(doc) and doc == json.loads((out / "plan.json").read_text())
+    assert doc["actions"] == [{"pick": 1, "place": 2}]
+    assert doc["start_state"] == {"state": "110100100", "source": "png"}
+    sim = doc["simulation"]
+    assert sim["ran"] and sim["success"] and sim["final_state"] == "101100100"
+    assert doc["final_observation"]["in_goal_node"] is True
+    assert doc["motion"][0]["ok"] and doc["motion"][0]["duration_s"] > 1
+    for key in ("trajectory_file", "html_file", "storyboard_file"):
+        assert doc[key] and (out / doc[key].split("/")[-1]).exists()
+    assert len(doc["states"]) == len(doc["nodes"]) == 2
+
+
+def test_plan_without_simulation_and_with_the_task_recognised(images, tmp_path, capsys):
+    code, stdout, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "far.png"),
+                             "--no-sim", "--out", str(tmp_path / "p"), "--json")
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert doc["task"] == BM and any("recognised task box_manipulation" in n for n in doc["notes"])
+    assert doc["simulation"]["ran"] is False and doc["motion"] == []
+    # The roadmap's actions, applied by the task rules to the true start, reach the true goal.
+    from scenes.rules import Action, get_task
+    state = "110100100"
+    for a in doc["actions"]:
+        state = get_task(BM).apply(state, Action(a["pick"], a["place"]))
+    assert state == "000001111"
+    assert doc["timings"]["roadmap_s"] < 1.0
+
+
+@pytest.mark.parametrize("name,words", [
+    ("noise.png", "goal image"), ("blank.png", "goal image"), ("shelf.png", "goal image"),
+])
+def test_plan_refuses_images_that_show_no_known_state(images, tmp_path, capsys, name, words):
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / name),
+                        "--task", BM, "--no-sim", "--out", str(tmp_path / "p"))
+    lines = [line for line in err.splitlines() if line.startswith("error")]
+    assert code == 2 and len(lines) == 1 and words in lines[0] and name in lines[0], err
+
+
+@pytest.mark.parametrize("name,words", [
+    ("missing.png", "does not exist"), ("text.png", "not an image"), ("truncated.png", "truncated"),
+])
+def test_plan_bad_files_exit_2_in_one_line(images, tmp_path, capsys, name, words):
+    code, _, err = _run(capsys, "plan", "--start", str(images / name), "--goal", str(images / "goal.png"),
+                        "--task", BM, "--no-sim", "--out", str(tmp_path / "p"))
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and words in lines[0], err
+
+
+def test_greyscale_16_bit_and_other_sizes_are_converted_with_a_note(images, tmp_path, capsys):
+    code, stdout, err = _run(capsys, "plan", "--start", str(images / "wide.jpg"), "--goal", str(images / "grey16.png"),
+                             "--task", BM, "--no-sim", "--out", str(tmp_path / "p"), "--json")
+    assert code == 0, err
+    notes = " | ".join(json.loads(stdout)["notes"])
+    assert "16-bit greyscale" in notes and "centre-cropped" in notes and "resized" in notes
+
+
+def test_a_run_folder_that_is_not_ours_and_an_unreachable_goal(images, tmp_path, capsys):
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / "config.json").write_text('{"format": "something-else"}')
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--run", str(fake), "--no-sim", "--out", str(tmp_path / "p"))
+    assert code == 2 and "not a run folder of ours" in err
+    # A copy of the default run with every edge removed: no path between two different nodes.
+    cut = tmp_path / "cut"
+    shutil.copytree(ROOT / "models" / BM, cut)
+    roadmap = json.loads((cut / "roadmap.json").read_text())
+    roadmap["directed_edges"] = []
+    (cut / "roadmap.json").write_text(json.dumps(roadmap))
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--run", str(cut), "--no-sim", "--out", str(tmp_path / "p"))
+    assert code == 2 and "not reachable" in err, err
+
+
+def test_demo_states_are_seeded_and_distinct():
+    for task in ("box_manipulation", "box_stacking", "shelf_arrangement"):
+        a, b = demo_states(task, 3)
+        assert (a, b) == demo_states(task, 3) and a != b
