@@ -375,7 +375,8 @@ def main(argv: list[str] | None = None) -> int:
     from scenes.rules import BadState
     args = build_parser().parse_args(argv)
     import logging
-    logging.getLogger("drake").setLevel(logging.WARNING)    # Drake's INFO lines (meshcat port, contexts)
+    import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
+    logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
         args.func(args)
