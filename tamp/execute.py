@@ -19,7 +19,7 @@ from scenes.files import atomic_write
 from scenes.rules import Action, get_task
 from tamp.export import trajectory_document, write_trajectory
 from tamp.lower import ActionMotion, lower_action
-from tamp.scene import PlanningScene, poses_for_state
+from tamp.scene import PlanningScene, cell_pose, poses_for_state
 from tamp.simulate import Faults, Simulation, placement_error_m
 from tamp.timing import build_trajectory
 
@@ -70,6 +70,17 @@ class Execution:
         }
 
 
+SLIP_OPEN_AFTER_S = 1.0     # a slipping grasp: the fingers open this long after closing
+_SCENES: dict = {}
+
+
+def planning_scene(task: str) -> PlanningScene:
+    """One planning model per task and process (its objects are set per query)."""
+    if task not in _SCENES:
+        _SCENES[task] = PlanningScene(task)
+    return _SCENES[task]
+
+
 def check_sequence(task: str, start_state: str, actions: list[Action]) -> list[str]:
     """The expected state after each action; raises BadState naming the rule an action breaks."""
     from scenes.rules import BadState
@@ -97,67 +108,129 @@ def _make_meshcat():
         return None, f"no meshcat replay: {error}"
 
 
+class Executor:
+    """One simulated execution, stepped one action at a time (open or closed loop).
+
+    Each action is lowered from the objects' poses as the simulation left
+    them and then simulated; `perturb` and a per-step slip inject the faults
+    a real lab has (someone moves an object, a grasp loses it).
+    """
+
+    def __init__(self, task: str, start_state: str, out_dir: Path | None = None, *, html: bool = True,
+                 faults: Faults | None = None, log=None):
+        self.log = log or (lambda text: print(text, file=sys.stderr))
+        self.task = task
+        self.rules = get_task(task)
+        self.rules.check_state(start_state)
+        self.out_dir = None if out_dir is None else Path(out_dir)
+        self.result = Execution(task, start_state, [])
+        self._t_all = time.perf_counter()
+        t0 = time.perf_counter()
+        self.scene = planning_scene(task)
+        self.meshcat, self.result.html_note = _make_meshcat() if html and out_dir is not None else (None, "")
+        self.faults = faults or Faults()
+        self.sim = Simulation(task, meshcat=self.meshcat, faults=self.faults)
+        self.sim.reset(poses_for_state(task, start_state), self.scene.home)
+        self.sim.start_recording()
+        self.sim.run(build_trajectory([], self.scene.home))     # let the objects settle on their supports
+        self.result.timings.update({"setup_s": time.perf_counter() - t0, "lowering_s": 0.0, "simulation_s": 0.0})
+        self.q_start = self.scene.home
+        self.trajectories: list = []
+        self.state: str | None = start_state
+
+    def step(self, action: Action, expected: str | None = None, slip: bool = False) -> dict:
+        """Lower and simulate one action; the verdict dict (success against `expected`, else the rules')."""
+        r = self.result
+        want = expected
+        if want is None and self.state is not None and self.rules.is_legal(self.state, action):
+            want = self.rules.apply(self.state, action)
+        r.actions.append(action)
+        t0 = time.perf_counter()
+        motion: ActionMotion = lower_action(self.scene, self.sim.read().poses(), action, self.q_start)
+        r.timings["lowering_s"] += time.perf_counter() - t0
+        r.motions.append(motion)
+        n = len(r.actions)
+        if not motion.ok:
+            self.log(f"action {n} {action}: motion failed: {motion.reason}")
+            return {"action": action.as_dict(), "success": False, "state": self.state, "expected_state": want,
+                    "reason": f"motion: {motion.reason}", "placement_error_m": None, "lowered": False}
+        t0 = time.perf_counter()
+        saved = self.faults.open_early_s
+        if slip:
+            self.faults.open_early_s = SLIP_OPEN_AFTER_S
+        try:
+            outcome = self.sim.run(motion.trajectory)
+        finally:
+            self.faults.open_early_s = saved
+        r.timings["simulation_s"] += time.perf_counter() - t0
+        r.sim_time_s += outcome.sim_time_s
+        r.sim_wall_s += outcome.wall_s
+        self.trajectories.append(motion.trajectory)
+        self.q_start = motion.trajectory.q[-1]
+        moved = next((x for x in outcome.readings if x.index == motion.object_index), None)
+        ok = want is not None and outcome.state == want
+        reason = "" if ok else ("; ".join(outcome.problems) or f"simulated state {outcome.state}, expected {want}")
+        error = placement_error_m(self.task, moved) if moved is not None else None
+        verdict = {"action": action.as_dict(), "success": ok, "state": outcome.state, "expected_state": want,
+                   "reason": reason, "placement_error_m": None if error is None else round(error, 5),
+                   "lowered": True, "slipped": slip}
+        r.verdicts.append(verdict)
+        self.state = outcome.state
+        self.log(f"action {n} {action}: lowered in {motion.planning_s:.2f} s, {outcome.sim_time_s:.1f} s "
+                 f"simulated in {outcome.wall_s:.1f} s: {'ok' if ok else 'FAILED: ' + reason}")
+        return verdict
+
+    def perturb(self, rng) -> dict | None:
+        """Someone moves one object to a random free cell that keeps the state valid (in the world only)."""
+        state = self.sim.read().state
+        if state is None:
+            return None
+        moves = []
+        for a in (k for k, c in enumerate(state) if c == "1"):
+            for b in (k for k, c in enumerate(state) if c == "0"):
+                new = state[:a] + "0" + state[a + 1:]
+                new = new[:b] + "1" + new[b + 1:]
+                if self.rules.is_state(new):
+                    moves.append((a, b, new))
+        if not moves:
+            return None
+        a, b, new = moves[int(rng.integers(len(moves)))]
+        reading = next(x for x in self.sim.read().readings if x.cell == a)
+        self.sim.move_object(reading.index, cell_pose(self.task, b, reading.index, reading.yaw))
+        self.sim.run(build_trajectory([], self.q_start))        # the object settles where it was put
+        self.state = self.sim.read().state
+        self.log(f"perturbation: someone moved the object in cell {a} to cell {b} (state {self.state})")
+        return {"from": a, "to": b, "state": self.state}
+
+    def finish(self) -> Execution:
+        """Stop the recording, write trajectory and replay, and close the books."""
+        r = self.result
+        self.sim.finish_recording()
+        r.final_state = self.state if r.verdicts else None
+        r.success = bool(r.verdicts) and len(r.verdicts) == len(r.actions) and all(v["success"] for v in r.verdicts)
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            done = [m.action for m in r.motions if m.ok][:len(self.trajectories)]
+            json_path, csv_path = write_trajectory(self.out_dir / "trajectory.json",
+                                                   trajectory_document(self.task, done, self.trajectories))
+            r.trajectory_file, r.trajectory_csv = str(json_path), str(csv_path)
+            if self.meshcat is not None:
+                t0 = time.perf_counter()
+                atomic_write(self.out_dir / "replay.html", self.meshcat.StaticHtml().encode())
+                r.html_file = str(self.out_dir / "replay.html")
+                r.timings["html_s"] = time.perf_counter() - t0
+        r.timings["total_s"] = time.perf_counter() - self._t_all
+        return r
+
+
 def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | None = None, *,
             html: bool = True, faults: Faults | None = None, log=None) -> Execution:
-    """Lower and simulate `actions` from `start_state`; write trajectory and replay into `out_dir`."""
-    log = log or (lambda text: print(text, file=sys.stderr))
+    """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure)."""
     expected = check_sequence(task, start_state, actions)
-    result = Execution(task, start_state, list(actions))
-    t_all = time.perf_counter()
-    t0 = time.perf_counter()
-    scene = PlanningScene(task)
-    meshcat, note = _make_meshcat() if html and out_dir is not None else (None, "")
-    result.html_note = note
-    sim = Simulation(task, meshcat=meshcat, faults=faults)
-    sim.reset(poses_for_state(task, start_state), scene.home)
-    sim.start_recording()
-    sim.run(build_trajectory([], scene.home))         # let the objects settle on their supports
-    result.timings["setup_s"] = time.perf_counter() - t0
-    lowering_s = simulation_s = 0.0
-    q_start = scene.home
-    trajectories = []
-    state = start_state
-    for n, (action, want) in enumerate(zip(actions, expected), 1):
-        t0 = time.perf_counter()
-        motion: ActionMotion = lower_action(scene, sim.read().poses(), action, q_start)
-        lowering_s += time.perf_counter() - t0
-        result.motions.append(motion)
-        if not motion.ok:
-            log(f"action {n}/{len(actions)} {action}: motion failed: {motion.reason}")
+    executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
+    for action, want in zip(actions, expected):
+        if not executor.step(action, want)["success"]:
             break
-        t0 = time.perf_counter()
-        outcome = sim.run(motion.trajectory)
-        simulation_s += time.perf_counter() - t0
-        result.sim_time_s += outcome.sim_time_s
-        result.sim_wall_s += outcome.wall_s
-        trajectories.append(motion.trajectory)
-        q_start = motion.trajectory.q[-1]
-        moved = next((r for r in outcome.readings if r.index == motion.object_index), None)
-        ok = outcome.state == want
-        reason = "" if ok else ("; ".join(outcome.problems) or f"simulated state {outcome.state}, expected {want}")
-        error = placement_error_m(task, moved) if moved is not None else None
-        result.verdicts.append({"action": action.as_dict(), "success": ok, "state": outcome.state,
-                                "expected_state": want, "reason": reason,
-                                "placement_error_m": None if error is None else round(error, 5)})
-        state = outcome.state
-        log(f"action {n}/{len(actions)} {action}: lowered in {motion.planning_s:.2f} s, "
-            f"{outcome.sim_time_s:.1f} s simulated in {outcome.wall_s:.1f} s: {'ok' if ok else 'FAILED: ' + reason}")
-        if not ok:
-            break
-    sim.finish_recording()
-    result.final_state = state if result.verdicts else None
-    result.success = len(result.verdicts) == len(actions) and all(v["success"] for v in result.verdicts)
-    result.timings.update({"lowering_s": lowering_s, "simulation_s": simulation_s})
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        done = [m.action for m in result.motions if m.ok][:len(trajectories)]
-        json_path, csv_path = write_trajectory(out_dir / "trajectory.json", trajectory_document(task, done, trajectories))
-        result.trajectory_file, result.trajectory_csv = str(json_path), str(csv_path)
-        if meshcat is not None:
-            t0 = time.perf_counter()
-            atomic_write(out_dir / "replay.html", meshcat.StaticHtml().encode())
-            result.html_file = str(out_dir / "replay.html")
-            result.timings["html_s"] = time.perf_counter() - t0
-    result.timings["total_s"] = time.perf_counter() - t_all
+    result = executor.finish()
+    result.actions = list(actions)
     return result

@@ -150,6 +150,12 @@ class Simulation:
             problems.append("two objects in one cell")
         return SimulationResult(state, readings, problems=problems)
 
+    def move_object(self, index: int, pose: ObjectPose) -> None:
+        """Put object `index` at `pose`, at rest (a person moving it; not part of any plan)."""
+        body = self.world.objects[index]
+        self.plant.SetFreeBodyPose(self.plant_context, body, pose.transform())
+        self.plant.SetFreeBodySpatialVelocity(self.plant_context, body, _zero_velocity())
+
     def arm_positions(self) -> np.ndarray:
         return self.plant.GetPositions(self.plant_context, self.world.panda)[:7].copy()
 
@@ -162,6 +168,11 @@ class Simulation:
         if self.visualizer is not None:
             self.visualizer.StopRecording()
             self.visualizer.PublishRecording()
+
+
+def _zero_velocity():
+    from pydrake.multibody.math import SpatialVelocity
+    return SpatialVelocity(np.zeros(3), np.zeros(3))
 
 
 def placement_error_m(task: str, reading: ObjectReading) -> float | None:
