@@ -198,6 +198,12 @@ def _plan_summary(doc: dict) -> str:
         final = doc.get("final_observation") or {}
         lines.append(f"simulation: {'SUCCESS' if sim['success'] else 'FAILED'}, final state {sim['final_state']}; "
                      f"final image in goal node: {final.get('in_goal_node')}")
+        if doc.get("closed_loop"):
+            lines.append(f"closed loop: {doc['replans']} replan(s), observed nodes {doc['observed_nodes']}"
+                         + (f"; stopped: {doc['stop_reason']}" if doc.get("stop_reason") else ""))
+        for p in doc.get("perturbations", []):
+            lines.append(f"  perturbation: the object in cell {p['from']} was moved to cell {p['to']}")
+        lines.append(f"confidence {doc['confidence']['score']}")
         for n, tried in enumerate(doc["paths_tried"], 1):
             if not tried["ok"]:
                 lines.append(f"  path {n} failed: {tried['why']}")
@@ -210,6 +216,23 @@ def _plan_summary(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def _loop_options(args) -> dict:
+    return {"closed_loop": args.closed_loop, "perturb": args.perturb, "perturb_max": args.perturb_max,
+            "slip": args.slip, "max_replans": args.max_replans, "save_repairs": args.save_repairs}
+
+
+def _add_loop_flags(s) -> None:
+    s.add_argument("--closed-loop", action="store_true",
+                   help="re-observe after every action and replan when the world is not what the plan expected")
+    s.add_argument("--perturb", type=float, default=0.0,
+                   help="fault injection: after each action, with this probability someone moves an object")
+    s.add_argument("--perturb-max", type=int, default=1, help="at most this many perturbations an episode")
+    s.add_argument("--slip", type=float, default=0.0, help="fault injection: probability that a grasp loses its object")
+    s.add_argument("--max-replans", type=int, default=5)
+    s.add_argument("--save-repairs", action="store_true",
+                   help="save the edges that failed (with counts) to the run's repairs.json; later plans avoid them")
+
+
 def cmd_plan(args) -> None:
     from pipeline.plan import plan
     if args.task and args.run:
@@ -218,7 +241,7 @@ def cmd_plan(args) -> None:
     if out.exists() and not out.is_dir():
         _fail(f"--out {out} exists and is not a folder")
     doc = plan(args.start, args.goal, task=args.task, run=args.run, out=out, sim=not args.no_sim,
-               html=not args.no_html, seed=args.seed)
+               html=not args.no_html, seed=args.seed, **_loop_options(args))
     _emit(args, doc, _plan_summary(doc))
 
 
@@ -226,7 +249,7 @@ def cmd_demo(args) -> None:
     from pipeline.demo import demo
     from scenes.rules import get_task
     get_task(args.task)
-    doc = demo(args.task, args.seed, args.out)
+    doc = demo(args.task, args.seed, args.out, html=not args.no_html, **_loop_options(args))
     _emit(args, doc, f"demo: rendered {doc['demo']['start_png']} (state {doc['demo']['true_start']}) and "
                      f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc))
 
@@ -349,7 +372,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="plan_out", help="folder for plan.json, trajectories, replay, storyboard")
     s.add_argument("--no-sim", action="store_true", help="stop after the roadmap (no lowering, no simulation)")
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
-    s.add_argument("--seed", type=int, default=0, help="camera factors of the final check render")
+    s.add_argument("--seed", type=int, default=0, help="seeds the camera of the checks and the injected faults")
+    _add_loop_flags(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_plan)
 
@@ -357,6 +381,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", default="box_manipulation")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--out", default="demo_out")
+    s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
+    _add_loop_flags(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_demo)
     return p

@@ -45,11 +45,13 @@ def render_pair(task: str, seed: int, out: Path) -> tuple[Path, Path, str, str]:
     return paths[0], paths[1], start, goal
 
 
-def demo(task: str = "box_manipulation", seed: int = 0, out: str | Path = "demo_out", log=None) -> dict:
+def demo(task: str = "box_manipulation", seed: int = 0, out: str | Path = "demo_out", log=None, html: bool = True,
+         **loop) -> dict:
+    """`loop`: closed_loop, perturb, perturb_max, slip, max_replans, save_repairs (see pipeline.plan.plan)."""
     from pipeline.plan import plan
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start_png, goal_png, start, goal = render_pair(task, seed, out)
-    doc = plan(str(start_png), str(goal_png), task=task, out=out, seed=seed, log=log)
+    doc = plan(str(start_png), str(goal_png), task=task, out=out, seed=seed, log=log, html=html, **loop)
     doc["demo"] = {"start_png": str(start_png), "goal_png": str(goal_png), "true_start": start, "true_goal": goal}
     return doc

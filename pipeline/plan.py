@@ -51,7 +51,25 @@ def default_run(task: str) -> Path:
     return DEFAULTS_DIR / task
 
 
+_RUNS: dict = {}          # path -> (config.json mtime, LoadedRun): a process plans many times from one run
+_RENDERERS: dict = {}
+
+
 def load_planning_run(path: str | Path) -> LoadedRun:
+    path = Path(path)
+    try:
+        stamp = (path / "config.json").stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    cached = _RUNS.get(str(path.resolve()))
+    if cached is not None and stamp is not None and cached[0] == stamp:
+        return cached[1]
+    loaded = _load_planning_run(path)
+    _RUNS[str(path.resolve())] = (stamp, loaded)
+    return loaded
+
+
+def _load_planning_run(path: Path) -> LoadedRun:
     from learning.nodes import load_nodes
     from learning.roadmap import Roadmap
     from learning.run import BadRun, load_run
@@ -145,10 +163,23 @@ def _check_actions(task: str, state: str, actions: list[Action]) -> str:
 
 
 def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str | None = None,
-         out: str | Path = "plan_out", sim: bool = True, html: bool = True, seed: int = 0, log=None) -> dict:
-    """Plan (and unless `sim` is False, lower, simulate and verify); returns plan.json's content."""
+         out: str | Path = "plan_out", sim: bool = True, html: bool = True, seed: int = 0, log=None,
+         closed_loop: bool = False, perturb: float = 0.0, perturb_max: int = 1, slip: float = 0.0,
+         max_replans: int = 5, save_repairs: bool = False) -> dict:
+    """Plan (and unless `sim` is False, lower, simulate and verify); returns plan.json's content.
+
+    `closed_loop`: re-observe after every action and replan when off the plan (see
+    pipeline/closed_loop.py); `perturb` / `slip`: fault injection, seeded by `seed`.
+    """
     import sys
     log = log or (lambda text: print(text, file=sys.stderr))
+    for name, value in (("perturb", perturb), ("slip", slip)):
+        if not 0.0 <= value <= 1.0:
+            raise PlanRefused(f"--{name} must be a probability in [0, 1], not {value}")
+    if closed_loop and not sim:
+        raise PlanRefused("--closed-loop needs the simulation: it cannot be combined with --no-sim")
+    if perturb_max < 0 or max_replans < 0:
+        raise PlanRefused("--perturb-max and --max-replans must be 0 or more")
     timings, notes = {}, []
     t_all = time.perf_counter()
     t0 = time.perf_counter()
@@ -177,6 +208,16 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
     if result is None:
         raise PlanRefused(f"the goal is not reachable in the {task} roadmap from the start's node "
                           f"(the nodes lie in different components)")
+    from pipeline.closed_loop import confidence, load_repairs, paths_avoiding
+    repairs = load_repairs(loaded.path)
+    if repairs:     # edges that failed in earlier executions are avoided where the roadmap allows
+        result.paths = paths_avoiding(loaded.roadmap, result.start_node, result.goal_node, repairs)
+        result.actions = [[loaded.roadmap.edges[(u, v)]["action"] for u, v in zip(p, p[1:])] for p in result.paths]
+        result.support = [[loaded.roadmap.edges[(u, v)]["support"] for u, v in zip(p, p[1:])] for p in result.paths]
+    observations = {}
+    for key, zk in (("start", z[0]), ("goal", z[1])):
+        node_k, dist_k = loaded.roadmap.nearest(zk)
+        observations[key] = {"node": node_k, "distance": dist_k, "radius": float(loaded.roadmap.radius[node_k])}
     believed = [n["believed_state"] for n in loaded.nodes]
     true_start, true_goal = _state_of(start, task), _state_of(goal, task)
     start_state = true_start or believed[result.start_node]
@@ -193,11 +234,18 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
         "support": result.support[0],
         "motion": [], "simulation": {"ran": False, "final_state": None, "success": False},
         "trajectory_file": None, "html_file": None, "storyboard_file": None, "paths_tried": [], "notes": notes,
+        "confidence": confidence(loaded.roadmap, result.paths[0], observations, repairs),
+        "closed_loop": closed_loop, "replans": 0, "observed_nodes": [],
     }
     log(f"{task}: start node {result.start_node}, goal node {result.goal_node}, {len(result.paths)} shortest "
         f"path(s) of {len(result.actions[0])} action(s); start state {start_state} ({doc['start_state']['source']})")
     chosen = 0
-    if sim:
+    if sim and (closed_loop or perturb > 0 or slip > 0):
+        t0 = time.perf_counter()
+        _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, html, seed, log, closed_loop,
+                         perturb, perturb_max, slip, max_replans, save_repairs, timings)
+        timings["execute_s"] = time.perf_counter() - t0
+    elif sim:
         from tamp.execute import execute
         executed = None
         t0 = time.perf_counter()
@@ -246,6 +294,66 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
     return doc
 
 
+def _observer(loaded: LoadedRun, view: str, rng):
+    """Render a state as the camera would see it now (fresh factors), encode it, find its node (None: refused)."""
+    import json
+    from scenes.observe import Renderer, render_seeded
+    meta_path = loaded.path / "meta.json"
+    distractors = int((json.loads(meta_path.read_text()) if meta_path.exists() else {}).get("distractors", 0) or 0)
+    renderer = _RENDERERS.get(loaded.task) or _RENDERERS.setdefault(loaded.task, Renderer(loaded.task))
+
+    def observe(state: str):
+        rgb, _ = render_seeded(renderer, state, view, int(rng.integers(1 << 30)), distractors)
+        z = loaded.encode([Observation("camera", rgb)])[0]
+        node, dist = loaded.roadmap.nearest(z)
+        return (node if node >= 0 and dist <= loaded.roadmap.radius[node] else None), dist
+    return observe
+
+
+def _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, html, seed, log, closed_loop,
+                     perturb, perturb_max, slip, max_replans, save_repairs, timings) -> None:
+    """Execute with perturbations and slips, closed loop (observe and replan) or open loop (blind)."""
+    from pipeline.closed_loop import LoopReport, run_closed_loop, save_repairs as write_repairs
+    from tamp.execute import Executor
+    rng = np.random.default_rng(seed)
+    rules = get_task(loaded.task)
+    view = start.text.get("view") if start.text.get("view") in rules.views else rules.views[0]
+    executor = Executor(loaded.task, start_state, out, html=html, log=log)
+    if closed_loop:
+        report = run_closed_loop(loaded, executor, result.start_node, result.goal_node, goal_state, rng=rng,
+                                 perturb=perturb, perturb_max=perturb_max, slip=slip, max_replans=max_replans,
+                                 observe=_observer(loaded, view, rng), log=log)
+        if save_repairs:
+            doc["repairs_file"] = str(write_repairs(loaded.path, report.failures))
+            _RUNS.pop(str(loaded.path.resolve()), None)
+    else:
+        report = LoopReport(False)
+        for action in (Action(*a) for a in result.actions[0]):
+            verdict = executor.step(action, slip=bool(rng.uniform() < slip))
+            report.steps.append({"action": action.as_dict(), "verdict": verdict})
+            if len(report.perturbations) < perturb_max and rng.uniform() < perturb:
+                moved = executor.perturb(rng)
+                if moved:
+                    report.perturbations.append(moved)
+        report.reached = executor.state == goal_state
+    executed = executor.finish()
+    d = executed.as_dict()
+    doc.update({"actions": d["actions"], "motion": d["motion"], "simulation": d["simulation"],
+                "trajectory_file": d["trajectory_file"], "html_file": d["html_file"],
+                "replans": report.replans, "observed_nodes": report.observed_nodes, "steps": report.steps,
+                "perturbations": report.perturbations, "stop_reason": report.stop_reason,
+                "executed_nodes": [n for n in report.observed_nodes if n is not None] if closed_loop else doc["nodes"]})
+    doc["simulation"]["final_state"] = executed.final_state
+    doc["simulation"]["reached_goal_state"] = bool(report.reached)
+    doc["simulation"]["success"] = bool(report.reached)
+    for key, value in d["timings"].items():
+        timings[f"execute_{key}"] = value
+    if executed.final_state is not None:
+        t0 = time.perf_counter()
+        doc["final_observation"] = _final_check(loaded, executed.final_state, start, seed, out, result.goal_node)
+        timings["final_check_s"] = time.perf_counter() - t0
+
+
 def _final_check(loaded: LoadedRun, state: str, start: Observation, seed: int, out: Path, goal_node: int) -> dict:
     """Render the simulated end state as the camera would see it (fresh factors), encode, find its node."""
     from scenes.images import write_png
@@ -256,7 +364,8 @@ def _final_check(loaded: LoadedRun, state: str, start: Observation, seed: int, o
     meta_path = loaded.path / "meta.json"
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     distractors = int(meta.get("distractors", 0) or 0)
-    rgb, _ = render_seeded(Renderer(loaded.task), state, view, seed + 7919, distractors)
+    renderer = _RENDERERS.get(loaded.task) or _RENDERERS.setdefault(loaded.task, Renderer(loaded.task))
+    rgb, _ = render_seeded(renderer, state, view, seed + 7919, distractors)
     path = out / "final.png"
     write_png(path, rgb, {"task": loaded.task, "state": state, "view": view})
     obs = Observation(str(path), rgb)
@@ -271,8 +380,9 @@ def _write_storyboard(loaded: LoadedRun, doc: dict, start: Observation, goal: Ob
     from pipeline.storyboard import storyboard
     from scenes.images import read_rgb
     panels = [(start.rgb, f"start\n{doc['start_state']['state']}")]
-    for k, state in zip(doc["nodes"], doc["states"]):
-        panels.append((read_rgb(loaded.path / loaded.nodes[k]["image"]), f"node {k}\n{state}"))
+    nodes = doc.get("executed_nodes") or doc["nodes"]
+    for k in nodes:
+        panels.append((read_rgb(loaded.path / loaded.nodes[k]["image"]), f"node {k}\n{loaded.nodes[k]['believed_state']}"))
     arrows = ["start"] + [f"{a['pick']}->{a['place']}" for a in doc["actions"]]
     final = doc.get("final_observation")
     if final:
