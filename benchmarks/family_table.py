@@ -4,7 +4,8 @@
 2-core CPU the reconstruction models cannot train their 30 default epochs on the 10000-20000-tuple
 datasets some families need, so this script lets each row say its epochs (`ae:3`), runs the jobs one
 after the other in this process (one thread), and reuses a run folder (and its evaluation) whose
-hyperparameters are exactly what the row asks for.  The table is `learning.benchmark`'s, so the same
+hyperparameters are exactly what the row asks for (where only the roadmap's settings differ, the roadmap is
+rebuilt from the run's encodings, as `train` would have built it).  The table is `learning.benchmark`'s, so the same
 columns, bold marks, CSV and t-SNE figure as `cli.py benchmark`.
 
     .venv/bin/python benchmarks/family_table.py --data DIR --out OUT [--models raw,pca,pc-siamese,ce-siamese,ae:3]
@@ -34,14 +35,46 @@ def wanted(model: str, epochs, augment: int, seed: int, task: str) -> dict:
     return cfg
 
 
-def reusable(run: Path, hyper: dict, data: Path) -> bool:
+ROADMAP_KEYS = ("min_cluster_size", "min_samples", "cluster_selection", "min_edge_support", "deterministic_actions",
+                "radius_scale")
+
+
+def reusable(run: Path, hyper: dict, data: Path) -> str | None:
+    """"same": the run is what the row asks for; "roadmap": the same model, only the roadmap's settings differ
+    (the roadmap is rebuilt from the run's encodings); None: train again."""
     try:
         config = json.loads((run / "config.json").read_text())
     except (OSError, json.JSONDecodeError):
-        return False
+        return None
     have = dict(config.get("hyperparameters", {}))
     have.pop("device", None)
-    return have == hyper and Path(config.get("data", "")).resolve() == (data / "train").resolve()
+    if Path(config.get("data", "")).resolve() != (data / "train").resolve():
+        return None
+    if have == hyper:
+        return "same"
+    model_keys = set(have) | set(hyper)
+    if all(have.get(k) == hyper.get(k) for k in model_keys - set(ROADMAP_KEYS)):
+        return "roadmap"
+    return None
+
+
+def rebuild_roadmap(run: Path, hyper: dict) -> None:
+    """Refit the run's roadmap from its encodings with the row's roadmap settings; config.json says so."""
+    import numpy as np
+    from learning.roadmap import Roadmap, metric_for
+    from scenes.files import atomic_write_json
+    config = json.loads((run / "config.json").read_text())
+    enc = np.load(run / "encodings.npz", allow_pickle=False)
+    t0 = time.perf_counter()
+    rm = Roadmap.fit(enc["z"], enc["pairs"], enc["actions"], hyper["min_cluster_size"], metric_for(config["model"]),
+                     min_samples=hyper["min_samples"], selection=hyper["cluster_selection"],
+                     min_support=hyper["min_edge_support"], deterministic=hyper["deterministic_actions"],
+                     radius_scale=hyper["radius_scale"])
+    rm.save(run)
+    config["hyperparameters"].update({k: hyper[k] for k in ROADMAP_KEYS})
+    config["roadmap"] = {"nodes": rm.n_nodes, "edges": rm.n_edges, "seconds": time.perf_counter() - t0,
+                         "noise_share": float((rm.labels < 0).mean()), "rebuilt": True}
+    atomic_write_json(run / "config.json", config)
 
 
 def main():
@@ -68,8 +101,12 @@ def main():
         run = out / "runs" / model
         hyper = wanted(model, epochs, args.augment, args.seed, task)
         t0 = time.perf_counter()
-        if reusable(run, hyper, data):
+        reuse = reusable(run, hyper, data)
+        if reuse == "same":
             print(f"{model}: reusing {run}", file=sys.stderr, flush=True)
+        elif reuse == "roadmap":
+            print(f"{model}: reusing {run}, rebuilding its roadmap", file=sys.stderr, flush=True)
+            rebuild_roadmap(run, hyper)
         else:
             cfg = TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs, device="cpu")
             train_run(str(data), cfg, str(run), force=True, progress=False)

@@ -34,6 +34,7 @@ def main():
     p.add_argument("--selection", default="eom")
     p.add_argument("--support", default="1", help="minimum action pairs an edge needs")
     p.add_argument("--deterministic", default="1", help="1, 0 or 1,0: one target per node and action")
+    p.add_argument("--radius-scale", default="", help="comma-separated refusal radius scales (default: the roadmap's)")
     p.add_argument("--foreign", help="a dataset folder of another task: its images should be refused")
     p.add_argument("--queries", type=int, default=1000)
     args = p.parse_args()
@@ -86,6 +87,19 @@ def main():
                     line += (f"; foreign images: min {fratio.min():.2f}, p5 {np.percentile(fratio, 5):.2f}, "
                              f"median {np.median(fratio):.2f} (refused at scale 1: {np.mean(fratio > 1):.3f})")
                 print(line, flush=True)
+                for scale in [float(x) for x in args.radius_scale.split(",") if x]:
+                    rs = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
+                                     min_support=sup, deterministic=det, radius_scale=scale)
+                    ps = planning_scores(rs, truth, z_hold, hold_states, task, args.queries, 0)
+                    k = distances(z_hold, rs.centers, metric).argmin(axis=1)
+                    ratio = near[np.arange(len(k)), k] / rs.radius[k]
+                    text = (f"      radius scale {scale}: % any {ps['pct_any']:.1f}, refused {ps['pct_refused']:.1f} %, "
+                            f"holdout images refused {np.mean(ratio > 1):.3f}")
+                    if foreign is not None:
+                        fn = distances(foreign, rs.centers, metric)
+                        fk = fn.argmin(axis=1)
+                        text += f", foreign images refused {np.mean(fn[np.arange(len(fk)), fk] > rs.radius[fk]):.3f}"
+                    print(text, flush=True)
 
 
 if __name__ == "__main__":

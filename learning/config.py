@@ -27,6 +27,8 @@ PAPER = {
     "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
     "min_edge_support": (2, 1, "action pairs a roadmap edge needs; with 1, single mis-clustered images made "
                                 "shortcut edges (BM_st, 10000 tuples: c_e 0.97 -> 1.00, % any 88 -> 94)"),
+    "radius_scale": (2.5, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
+                            "centre (2.0 refused 1 % of BS_f's own holdout images)"),
     "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
 }
 
@@ -60,6 +62,7 @@ class TrainConfig:
     cluster_selection: str = "eom"     # HDBSCAN cluster_selection_method, "eom" or "leaf"
     min_edge_support: int = 2          # action pairs a roadmap edge needs (paper: 1; see PAPER)
     deterministic_actions: bool = True  # of a node's edges with the same recorded action keep the best supported
+    radius_scale: float = 2.5          # refusal radius of a node: this x the 95th percentile of its members' distances
     extra: dict = field(default_factory=dict)
 
     def resolved(self, task: str) -> "TrainConfig":

@@ -12,7 +12,7 @@
 Planning encodes start and goal, takes the nearest node of each (by the latent distance the model trained
 with) and returns all shortest paths with their actions.  A start or goal farther from its nearest node
 than that node's own radius is refused, not snapped.  A node's radius is derived from the roadmap itself:
-`RADIUS_SCALE` x the 95th percentile of its members' distances to its centre (at least the median radius
+`radius_scale` (default `RADIUS_SCALE` = 2.5) x the 95th percentile of its members' distances to its centre (at least the median radius
 of all nodes, so that a small tight cluster does not refuse its own kind).
 
 The fitted roadmap is plain arrays and JSON (`save` / `load`): no pickles, and the same data always give
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-RADIUS_SCALE = 2.0
+RADIUS_SCALE = 2.5
 ROADMAP_VERSION = 1
 
 
@@ -94,6 +94,7 @@ class Roadmap:
     selection: str = "eom"
     min_support: int = 2
     deterministic: bool = True
+    radius_scale: float = RADIUS_SCALE
     _graph: object = field(default=None, repr=False, compare=False)
     _adj: list | None = field(default=None, repr=False, compare=False)
 
@@ -101,7 +102,7 @@ class Roadmap:
     @classmethod
     def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray, min_cluster_size: int = 5,
             metric: str = "l2", min_samples: int | None = None, selection: str = "eom",
-            min_support: int = 2, deterministic: bool = True) -> "Roadmap":
+            min_support: int = 2, deterministic: bool = True, radius_scale: float = RADIUS_SCALE) -> "Roadmap":
         """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place.
 
         `min_samples` (HDBSCAN's k of the core distance; None: = min_cluster_size) and `selection`
@@ -122,7 +123,7 @@ class Roadmap:
         spread = np.array([np.percentile(distances(z[labels == k], centers[k:k + 1], metric)[:, 0], 95)
                            for k in range(n_nodes)]) if n_nodes else np.zeros(0)
         floor = np.median(spread) if n_nodes else 0.0
-        radius = RADIUS_SCALE * np.maximum(spread, floor) + 1e-9
+        radius = radius_scale * np.maximum(spread, floor) + 1e-9
         votes: dict[tuple[int, int], Counter] = {}
         for (i, j, s), (pick, place) in zip(pairs, actions):
             a, b = int(labels[i]), int(labels[j])
@@ -135,7 +136,7 @@ class Roadmap:
         if deterministic:
             edges = _one_target_per_action(edges)
         return cls(centers, radius, labels.astype(np.int64), edges, metric, min_cluster_size, min_samples, selection,
-                   min_support, deterministic)
+                   min_support, deterministic, radius_scale)
 
     # -- graph -------------------------------------------------------------------------
     @property
@@ -240,7 +241,7 @@ class Roadmap:
             "version": ROADMAP_VERSION, "metric": self.metric, "min_cluster_size": self.min_cluster_size,
             "min_samples": self.min_samples, "selection": self.selection, "min_support": self.min_support,
             "deterministic": self.deterministic,
-            "nodes": self.n_nodes, "edges": self.n_edges, "radius_scale": RADIUS_SCALE,
+            "nodes": self.n_nodes, "edges": self.n_edges, "radius_scale": float(self.radius_scale),
             "directed_edges": [{"u": u, "v": v, "pick": e["action"][0], "place": e["action"][1],
                                 "support": e["support"]} for (u, v), e in sorted(self.edges.items())]})
 
@@ -253,4 +254,5 @@ class Roadmap:
                  for e in meta["directed_edges"]}
         return cls(arrays["centers"], arrays["radius"], arrays["labels"], edges, meta["metric"],
                    meta["min_cluster_size"], meta.get("min_samples"), meta.get("selection", "eom"),
-                   meta.get("min_support", 1), meta.get("deterministic", False))
+                   meta.get("min_support", 1), meta.get("deterministic", False),
+                   meta.get("radius_scale", 2.0))

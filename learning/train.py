@@ -139,7 +139,8 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     t0 = time.perf_counter()
     roadmap = Roadmap.fit(z, pairs.pairs, actions, cfg.min_cluster_size, metric_for(cfg.model),
                           min_samples=cfg.min_samples, selection=cfg.cluster_selection,
-                          min_support=cfg.min_edge_support, deterministic=cfg.deterministic_actions)
+                          min_support=cfg.min_edge_support, deterministic=cfg.deterministic_actions,
+                          radius_scale=cfg.radius_scale)
     extra["roadmap"] = {"nodes": roadmap.n_nodes, "edges": roadmap.n_edges, "seconds": time.perf_counter() - t0,
                         "noise_share": float((roadmap.labels < 0).mean())}
     write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra,
