@@ -140,3 +140,16 @@ def test_shortest_paths_match_networkx_on_a_grid():
     lonely = Roadmap(np.zeros((3, 2)), np.ones(3), np.arange(3), {(0, 1): {"action": (0, 1), "support": 2},
                                                                  (1, 0): {"action": (1, 0), "support": 2}})
     assert lonely.shortest_paths(0, 2) == [] and lonely.shortest_paths(2, 2) == [[2]]
+
+
+def test_radius_scale_sets_how_far_a_query_may_lie():
+    z, pairs, actions, state, centres = synthetic()
+    tight = Roadmap.fit(z, pairs, actions, radius_scale=1.0)
+    loose = Roadmap.fit(z, pairs, actions, radius_scale=10.0)
+    node = _node_of_state(tight, state)[1]
+    assert np.allclose(loose.radius, 10.0 * (tight.radius - 1e-9) + 1e-9)
+    direction = np.ones(12) / np.sqrt(12)
+    query = tight.centers[node] + direction * 3 * tight.radius[node]     # 3 tight radii out
+    assert isinstance(tight.plan(query, centres[4]), Refusal)
+    assert not isinstance(loose.plan(query, centres[4]), Refusal)
+    assert loose.radius_scale == 10.0
