@@ -67,6 +67,9 @@ def main():
                 rm = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
                                   min_support=sup, deterministic=det)
                 fit_s = time.perf_counter() - t0
+                if rm.n_nodes == 0:
+                    print(f"{m:<2} {ms:<2} {sel:<4} {sup:<3}  {int(det)}  no clusters (all noise)", flush=True)
+                    continue
                 truth = node_states(rm.labels, train_states, rm.n_nodes)
                 near = distances(z_hold, rm.centers, metric)
                 k = near.argmin(axis=1)
