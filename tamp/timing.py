@@ -16,11 +16,11 @@ from scenes.panda import FINGER_OPEN
 # Franka Panda limits (datasheet): rad/s and rad/s^2; we use a share of them.
 VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
-VELOCITY_SHARE = 0.5
-ACCELERATION_SHARE = 0.3
+VELOCITY_SHARE = 0.7
+ACCELERATION_SHARE = 0.6
 SAMPLE_DT = 0.01
-GRIPPER_S = 0.6             # closing or opening, arm still
-SETTLE_S = 0.2              # after each gripper move
+GRIPPER_S = 0.4             # closing or opening, arm still
+SETTLE_S = 0.15            # after each gripper move
 FINGER_CLOSED = 0.0         # commanded finger position when squeezing (the object stops the pads)
 
 

@@ -11,7 +11,8 @@ from scenes.rules import Action, BadState, get_task
 from tamp.execute import check_sequence, execute
 from tamp.scene import PlanningScene, poses_for_state
 from tamp.simulate import Faults
-from tamp.timing import ACCELERATION_LIMITS, VELOCITY_LIMITS, build_trajectory, segment_profile
+from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SETTLE_S, VELOCITY_LIMITS, VELOCITY_SHARE,
+                         build_trajectory, segment_profile)
 
 CASES = {
     "box_manipulation": ("110100100", [Action(1, 2)]),
@@ -80,10 +81,10 @@ def test_timing_respects_limits_and_ends_at_rest():
     ts = np.linspace(0, T, 2001)
     v = np.array([(qb - qa) * s_dot(t) for t in ts])
     a = np.diff(v, axis=0) / np.diff(ts)[:, None]
-    assert np.all(np.abs(v) <= VELOCITY_LIMITS * 0.5 + 1e-9)
-    assert np.all(np.abs(a) <= ACCELERATION_LIMITS * 0.3 * 1.01)
+    assert np.all(np.abs(v) <= VELOCITY_LIMITS * VELOCITY_SHARE + 1e-9)
+    assert np.all(np.abs(a) <= ACCELERATION_LIMITS * ACCELERATION_SHARE * 1.01)
     traj = build_trajectory([("move", [qa, qb], "m"), ("gripper", "close", "close")], qa)
-    assert abs(traj.duration - T - 0.8) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
+    assert abs(traj.duration - T - GRIPPER_S - SETTLE_S) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
     assert np.allclose(traj.q[-1], qb)
 
 
