@@ -19,6 +19,30 @@ from scenes.files import atomic_write_json
 from scenes.images import write_png
 
 THUMBNAIL_PX = 128
+APPEARANCE_IMAGES = 256      # training images kept as small signatures, to tell this task's scenes from others'
+SIGNATURE_PX = 32
+
+
+def signature(rgb: np.ndarray) -> np.ndarray:
+    """A 32x32 grey thumbnail with its brightness and contrast normalised: the scene's layout, not its lighting."""
+    import cv2
+    grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY).astype(np.float32)
+    small = cv2.resize(grey, (SIGNATURE_PX, SIGNATURE_PX), interpolation=cv2.INTER_AREA).ravel()
+    small -= small.mean()
+    return small / max(float(small.std()), 1e-6)
+
+
+def write_appearance(run: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:
+    """RUN/appearance.npz: signatures of a seeded sample of the training images."""
+    import cv2
+    from scenes.files import atomic_write
+    import io
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(images), size=min(APPEARANCE_IMAGES, len(images)), replace=False)
+    sigs = [signature(cv2.imread(str(train_dir / images[i]), cv2.IMREAD_COLOR)[:, :, ::-1]) for i in sorted(pick)]
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, signatures=np.stack(sigs).astype(np.float16))
+    atomic_write(Path(run) / "appearance.npz", buffer.getvalue())
 
 
 def describe_nodes(run: str | Path, data: str | Path) -> dict:
@@ -48,7 +72,16 @@ def describe_nodes(run: str | Path, data: str | Path) -> dict:
                       "agreement": round(count / len(members), 4), "image": f"nodes/{k:04d}.png"})
     doc = {"nodes": nodes}
     atomic_write_json(run / "nodes.json", doc)
+    write_appearance(run, train_dir, images)
     return doc
+
+
+def load_appearance(run: str | Path) -> np.ndarray | None:
+    path = Path(run) / "appearance.npz"
+    if not path.exists():
+        return None
+    with np.load(path, allow_pickle=False) as f:
+        return f["signatures"].astype(np.float32)
 
 
 def load_nodes(run: str | Path) -> list[dict]:

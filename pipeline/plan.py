@@ -40,6 +40,7 @@ class LoadedRun:
     config: dict
     roadmap: object
     nodes: list             # nodes.json entries (believed state, image)
+    appearance: np.ndarray | None = None    # signatures of training images (learning.nodes), to recognise the task
 
     def encode(self, observations: list[Observation]) -> np.ndarray:
         from learning.train import encode
@@ -81,7 +82,8 @@ def _load_planning_run(path: Path) -> LoadedRun:
     roadmap = Roadmap.load(path)
     if len(nodes) != roadmap.n_nodes:
         raise BadRun(f"run {path} has no nodes.json matching its roadmap (train writes it)")
-    return LoadedRun(path, config["task"], model, config, roadmap, nodes)
+    from learning.nodes import load_appearance
+    return LoadedRun(path, config["task"], model, config, roadmap, nodes, load_appearance(path))
 
 
 def _fit(run: LoadedRun, z: np.ndarray) -> float:
@@ -94,23 +96,33 @@ def _defaults() -> list[Path]:
     return [f for f in sorted(DEFAULTS_DIR.iterdir()) if (f / "config.json").exists()] if DEFAULTS_DIR.exists() else []
 
 
-def _other_task_check(loaded: LoadedRun, start: Observation, goal: Observation) -> None:
-    """Refuse an image that another task's shipped model recognises better than this one does.
+def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
+    """The task whose training images the observation's layout is nearest to (signatures, pixels), or None.
 
-    A roadmap's radius alone can let a picture of another world through (the
-    encoder maps it somewhere); the other worlds' models are the natural judges.
+    A roadmap's radius alone lets some pictures of another world through (an
+    encoder maps every image somewhere); the scenes themselves differ plainly.
     """
-    own = loaded.encode([start, goal])
-    own_fit = [_fit(loaded, own[0]), _fit(loaded, own[1])]
-    for folder in _defaults():
-        other = load_planning_run(folder)
-        if other.task == loaded.task:
+    from learning.nodes import signature
+    sig = signature(obs.rgb)
+    best, best_d = None, float("inf")
+    for run in runs:
+        if run.appearance is None:
             continue
-        z = other.encode([start, goal])
-        for k, (obs, role) in enumerate(((start, "start"), (goal, "goal"))):
-            fit = _fit(other, z[k])
-            if fit <= 1.0 and fit < own_fit[k]:
-                raise PlanRefused(f"{role} image {obs.path} looks like a {other.task} scene, not {loaded.task}")
+        d = float(np.min(np.mean((run.appearance - sig[None, :]) ** 2, axis=1)))
+        if d < best_d:
+            best, best_d = run.task, d
+    return best
+
+
+def _other_task_check(loaded: LoadedRun, start: Observation, goal: Observation) -> None:
+    """Refuse an image that looks like another task's scene more than like this run's."""
+    runs = [loaded] + [r for r in (load_planning_run(f) for f in _defaults()) if r.task != loaded.task]
+    if len(runs) < 2 or loaded.appearance is None:
+        return
+    for obs, role in ((start, "start"), (goal, "goal")):
+        seen = recognise_task(obs, runs)
+        if seen is not None and seen != loaded.task:
+            raise PlanRefused(f"{role} image {obs.path} looks like a {seen} scene, not {loaded.task}")
 
 
 def choose_run(start: Observation, goal: Observation, task: str | None, run: str | None, notes: list) -> LoadedRun:
@@ -127,9 +139,16 @@ def choose_run(start: Observation, goal: Observation, task: str | None, run: str
         loaded = load_planning_run(default_run(task))
         _other_task_check(loaded, start, goal)
         return loaded
+    runs = [load_planning_run(folder) for folder in _defaults()]
+    if runs and all(r.appearance is not None for r in runs):
+        seen = [recognise_task(obs, runs) for obs in (start, goal)]
+        if seen[0] != seen[1]:
+            raise PlanRefused(f"start and goal show different tasks ({seen[0]} and {seen[1]})")
+        chosen = next(r for r in runs if r.task == seen[0])
+        notes.append(f"recognised task {chosen.task}: using the shipped default run {chosen.path.name}")
+        return chosen
     candidates = []
-    for folder in _defaults():
-        loaded = load_planning_run(folder)
+    for loaded in runs:
         z = loaded.encode([start, goal])
         candidates.append((_fit(loaded, z[0]), _fit(loaded, z[1]), loaded))
     if not candidates:
