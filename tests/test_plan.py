@@ -135,3 +135,21 @@ def test_demo_states_are_seeded_and_distinct():
     for task in ("box_manipulation", "box_stacking", "shelf_arrangement"):
         a, b = demo_states(task, 3)
         assert (a, b) == demo_states(task, 3) and a != b
+
+
+def test_start_and_goal_of_different_tasks_are_refused(images, tmp_path, capsys):
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "shelf.png"),
+                        "--no-sim", "--out", str(tmp_path / "p"))
+    assert code == 2 and "different tasks" in err and "shelf_arrangement" in err, err
+
+
+def test_every_shipped_default_is_small_and_complete():
+    total = 0
+    for task in ("box_manipulation", "box_stacking", "shelf_arrangement"):
+        run = ROOT / "models" / task
+        for name in ("config.json", "weights.safetensors", "roadmap.json", "roadmap.npz", "nodes.json",
+                     "appearance.npz"):
+            assert (run / name).exists(), f"{task}: {name}"
+        total += sum(f.stat().st_size for f in run.rglob("*") if f.is_file())
+        assert json.loads((run / "config.json").read_text())["task"] == task
+    assert total < 20e6
