@@ -25,8 +25,10 @@ PAPER = {
     "gamma": (2500.0, 2500.0, "final weight of the PC loss in PC-VAE"),
     "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance"),
     "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
-    "min_edge_support": (2, 1, "action pairs a roadmap edge needs; with 1, single mis-clustered images made "
-                                "shortcut edges (BM_st, 10000 tuples: c_e 0.97 -> 1.00, % any 88 -> 94)"),
+    "min_edge_support": (1, 1, "action pairs a roadmap edge needs; 2 removed BM_st's shortcut edges as well as "
+                                "deterministic_actions at 10000-20000 tuples but cut most edges at 2500"),
+    "deterministic_actions": (True, False, "of a node's edges with the same recorded action keep only the best "
+                                           "supported (BM_st, 20000 tuples: c_e 0.97 -> 1.00, % any 81 -> 99.5)"),
     "radius_scale": (2.5, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
                             "centre (2.0 refused 1 % of BS_f's own holdout images)"),
     "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
@@ -60,7 +62,7 @@ class TrainConfig:
     min_cluster_size: int = 5          # HDBSCAN m of the roadmap (paper: 5 in simulation, 2 real data)
     min_samples: int | None = None     # HDBSCAN min_samples; None: = min_cluster_size (HDBSCAN's default)
     cluster_selection: str = "eom"     # HDBSCAN cluster_selection_method, "eom" or "leaf"
-    min_edge_support: int = 2          # action pairs a roadmap edge needs (paper: 1; see PAPER)
+    min_edge_support: int = 1          # action pairs a roadmap edge needs (the paper's 1; see PAPER)
     deterministic_actions: bool = True  # of a node's edges with the same recorded action keep the best supported
     radius_scale: float = 2.5          # refusal radius of a node: this x the 95th percentile of its members' distances
     extra: dict = field(default_factory=dict)

@@ -4,10 +4,11 @@
     Phase 2  HDBSCAN clustering of the encodings, minimum cluster size m (paper: 5 in simulation, 2 real data)
     Phase 3  one node per cluster; an edge where action pairs join two clusters, carrying the majority
              recorded action and how many pairs support it; noise points (label -1) join no node.
-             An edge needs at least `min_support` (default 2) action pairs: a single pair is as often one
-             mis-clustered image as a transition, and such shortcut edges break shortest paths.  And as
-             actions are deterministic, of several edges of one node with the same recorded action only the
-             best supported one is kept (`deterministic`).
+             Images clustered into the wrong node make shortcut edges that break shortest paths; as actions
+             are deterministic, of several edges of one node with the same recorded action only the best
+             supported one is kept (`deterministic`, default on).  `min_support` (default 1, the paper's)
+             can also require more action pairs an edge; 2 helps with large datasets but cuts most edges
+             at the paper's 2500 tuples.
 
 Planning encodes start and goal, takes the nearest node of each (by the latent distance the model trained
 with) and returns all shortest paths with their actions.  A start or goal farther from its nearest node
@@ -92,7 +93,7 @@ class Roadmap:
     min_cluster_size: int = 5
     min_samples: int | None = None
     selection: str = "eom"
-    min_support: int = 2
+    min_support: int = 1
     deterministic: bool = True
     radius_scale: float = RADIUS_SCALE
     _graph: object = field(default=None, repr=False, compare=False)
@@ -102,7 +103,7 @@ class Roadmap:
     @classmethod
     def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray, min_cluster_size: int = 5,
             metric: str = "l2", min_samples: int | None = None, selection: str = "eom",
-            min_support: int = 2, deterministic: bool = True, radius_scale: float = RADIUS_SCALE) -> "Roadmap":
+            min_support: int = 1, deterministic: bool = True, radius_scale: float = RADIUS_SCALE) -> "Roadmap":
         """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place.
 
         `min_samples` (HDBSCAN's k of the core distance; None: = min_cluster_size) and `selection`

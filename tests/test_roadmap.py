@@ -87,11 +87,11 @@ def test_a_single_stray_action_pair_makes_no_shortcut_edge():
     z, pairs, actions, state, centres = synthetic()
     stray = np.array([[0 * PER + 2, 5 * PER + 2, 0]])               # one "0 -> 5" pair: no such transition
     pairs2, actions2 = np.concatenate([pairs, stray]), np.concatenate([actions, [(0, 5)]])
-    guarded = Roadmap.fit(z, pairs2, actions2)                       # default: an edge needs 2 action pairs
+    guarded = Roadmap.fit(z, pairs2, actions2, min_support=2)        # an edge needs 2 action pairs
     node = _node_of_state(guarded, state)
     assert guarded.n_edges == len(EDGES) and (node[0], node[5]) not in guarded.edges
     assert len(guarded.plan(centres[0], centres[5]).paths[0]) == 5  # the true 4-step route
-    naive = Roadmap.fit(z, pairs2, actions2, min_support=1)          # the paper's rule: any pair makes an edge
+    naive = Roadmap.fit(z, pairs2, actions2)                         # default, the paper's: any pair makes an edge
     assert naive.n_edges == len(EDGES) + 1
     assert naive.plan(centres[0], centres[5]).paths == [[node[0], node[5]]]
     weak = Roadmap.fit(z, pairs, actions, min_support=4)             # every true edge has 3 pairs
