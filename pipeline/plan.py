@@ -41,6 +41,7 @@ class LoadedRun:
     roadmap: object
     nodes: list             # nodes.json entries (believed state, image)
     appearance: np.ndarray | None = None    # signatures of training images (learning.nodes), to recognise the task
+    appearance_reach: float | None = None
 
     def encode(self, observations: list[Observation]) -> np.ndarray:
         from learning.train import encode
@@ -96,21 +97,45 @@ def _defaults() -> list[Path]:
     return [f for f in sorted(DEFAULTS_DIR.iterdir()) if (f / "config.json").exists()] if DEFAULTS_DIR.exists() else []
 
 
-def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
-    """The task whose training images the observation's layout is nearest to (signatures, pixels), or None.
+BLANK_STD = 4.0             # grey levels: an image this flat shows no scene
+APPEARANCE_MARGIN = 1.15    # a scene is "known" within 1.15x the farthest training image's nearest neighbour
 
-    A roadmap's radius alone lets some pictures of another world through (an
-    encoder maps every image somewhere); the scenes themselves differ plainly.
+
+def _appearance_reach(run: LoadedRun) -> float:
+    """How far from its nearest neighbour a training image of this run can lie (leave one out, max)."""
+    if run.appearance_reach is None:
+        a = run.appearance
+        d = ((a[:, None, :] - a[None, :, :]) ** 2).mean(-1)
+        np.fill_diagonal(d, np.inf)
+        run.appearance_reach = float(d.min(1).max())
+    return run.appearance_reach
+
+
+def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
+    """The task whose training images the observation's layout is nearest to (signatures, pixels).
+
+    A roadmap's radius alone lets some pictures through (an encoder maps every
+    image somewhere); the scenes themselves differ plainly.  Raises PlanRefused
+    for a flat (blank) image or one farther from every task's images than
+    their own spread (noise, another world).
     """
+    import cv2
     from learning.nodes import signature
+    grey = cv2.cvtColor(np.ascontiguousarray(obs.rgb), cv2.COLOR_RGB2GRAY)
+    if float(grey.std()) < BLANK_STD:
+        raise PlanRefused(f"image {obs.path} is blank (uniform): it shows no scene")
     sig = signature(obs.rgb)
-    best, best_d = None, float("inf")
+    best, best_ratio = None, float("inf")
     for run in runs:
         if run.appearance is None:
             continue
         d = float(np.min(np.mean((run.appearance - sig[None, :]) ** 2, axis=1)))
-        if d < best_d:
-            best, best_d = run.task, d
+        ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
+        if ratio < best_ratio:
+            best, best_ratio = run.task, ratio
+    if best is not None and best_ratio > 1.0:
+        raise PlanRefused(f"image {obs.path} looks like none of the scenes the models know "
+                          f"(no training image of any task is as far from it)")
     return best
 
 
@@ -120,7 +145,10 @@ def _other_task_check(loaded: LoadedRun, start: Observation, goal: Observation) 
     if len(runs) < 2 or loaded.appearance is None:
         return
     for obs, role in ((start, "start"), (goal, "goal")):
-        seen = recognise_task(obs, runs)
+        try:
+            seen = recognise_task(obs, runs)
+        except PlanRefused as refusal:
+            raise PlanRefused(f"{role} {refusal}") from None
         if seen is not None and seen != loaded.task:
             raise PlanRefused(f"{role} image {obs.path} looks like a {seen} scene, not {loaded.task}")
 
@@ -141,7 +169,12 @@ def choose_run(start: Observation, goal: Observation, task: str | None, run: str
         return loaded
     runs = [load_planning_run(folder) for folder in _defaults()]
     if runs and all(r.appearance is not None for r in runs):
-        seen = [recognise_task(obs, runs) for obs in (start, goal)]
+        seen = []
+        for obs, role in ((start, "start"), (goal, "goal")):
+            try:
+                seen.append(recognise_task(obs, runs))
+            except PlanRefused as refusal:
+                raise PlanRefused(f"{role} {refusal}") from None
         if seen[0] != seen[1]:
             raise PlanRefused(f"start and goal show different tasks ({seen[0]} and {seen[1]})")
         chosen = next(r for r in runs if r.task == seen[0])
