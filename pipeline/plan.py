@@ -125,14 +125,14 @@ def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
     if float(grey.std()) < BLANK_STD:
         raise PlanRefused(f"image {obs.path} is blank (uniform): it shows no scene")
     sig = signature(obs.rgb)
-    best, best_ratio = None, float("inf")
+    best, best_d, best_ratio = None, float("inf"), float("inf")
     for run in runs:
         if run.appearance is None:
             continue
         d = float(np.min(np.mean((run.appearance - sig[None, :]) ** 2, axis=1)))
-        ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
-        if ratio < best_ratio:
-            best, best_ratio = run.task, ratio
+        if d < best_d:      # the nearest training image decides the task; its own spread decides "known"
+            best, best_d = run.task, d
+            best_ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
     if best is not None and best_ratio > 1.0:
         raise PlanRefused(f"image {obs.path} looks like none of the scenes the models know "
                           f"(no training image of any task is as far from it)")
