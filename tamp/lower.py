@@ -212,19 +212,12 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
         return ActionMotion(action, False, f"no object stands in cell {action.pick}")
     if object_in_cell(task, poses, action.place) is not None:
         return ActionMotion(action, False, f"cell {action.place} is occupied")
-    if not scene.layout.tiles and scene.layout.shelves:
-        # Round objects taken from the side: the hand stays square to the shelf whatever the object's yaw
-        # (a yawed grasp would sweep the fingers sideways into the object on the straight approach).
-        target_frame = ObjectPose(target.index, target.xyz, 0.0)
-    else:
-        target_frame = target
-    nominal = cell_pose(task, action.place, target.index, target_frame.yaw)
-    place = ObjectPose(target.index, (nominal.xyz[0], nominal.xyz[1], nominal.xyz[2] + RELEASE_HEIGHT_M),
-                       target_frame.yaw)
+    nominal = cell_pose(task, action.place, target.index, target.yaw)
+    place = ObjectPose(target.index, (nominal.xyz[0], nominal.xyz[1], nominal.xyz[2] + RELEASE_HEIGHT_M), target.yaw)
     reasons = []
     candidates = grasps_for(task, target.index)
     for n, grasp in enumerate(candidates, 1):
-        segments, reason = _try_grasp(scene, poses, target_frame, grasp, place, q_start,
+        segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
                                       approach_for(task, action.pick), approach_for(task, action.place))
         if segments is None:
             reasons.append(reason)
@@ -234,7 +227,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
         trajectory = build_trajectory(pieces, q_start)
         scene.set_objects(poses)
         return ActionMotion(action, True, "", grasp.name, target.index, segments, trajectory,
-                            time.perf_counter() - t0, ObjectPose(target.index, nominal.xyz, target_frame.yaw), n)
+                            time.perf_counter() - t0, ObjectPose(target.index, nominal.xyz, target.yaw), n)
     scene.set_objects(poses)
     return ActionMotion(action, False, "; ".join(dict.fromkeys(reasons)), object_index=target.index,
                         planning_s=time.perf_counter() - t0, candidates_tried=len(candidates))
