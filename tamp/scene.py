@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.layout import get_layout
-from scenes.panda import ARM_JOINTS
 from scenes.rules import get_task
 
 # Clearances (DRAKE-FACTS: at a grasp the fingertips are ~15 mm above the
@@ -113,9 +112,6 @@ class PlanningScene:
     def free(self, q) -> bool:
         return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, float)))
 
-    def edge_free(self, qa, qb) -> bool:
-        return bool(self.checker.CheckEdgeCollisionFree(np.asarray(qa, float), np.asarray(qb, float)))
-
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
         """Every segment sampled at `step` rad (max joint displacement), endpoints included."""
         configs = []
@@ -124,11 +120,6 @@ class PlanningScene:
             configs += [np.add(qa, (np.subtract(qb, qa)) * t) for t in np.linspace(0, 1, n + 1)]
         return all(self.checker.CheckConfigsCollisionFree(configs)) if configs else True
 
-    def clearance(self, q) -> float:
-        """Smallest signed distance (m) from the robot to anything, padding not counted."""
-        c = self.checker.CalcRobotClearance(np.asarray(q, float), 0.5)
-        return float(np.min(c.distances())) if c.size() else 0.5
-
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):
         """X_W(tcp): the hand frame moved to the centre of the finger pads."""
@@ -136,12 +127,3 @@ class PlanningScene:
         context = self.checker.plant_context()
         self.plant.SetPositions(context, np.asarray(q, float))
         return self.plant.EvalBodyPoseInWorld(context, self.hand) @ RigidTransform(TCP_IN_HAND)
-
-    def hand_pose(self, q):
-        context = self.checker.plant_context()
-        self.plant.SetPositions(context, np.asarray(q, float))
-        return self.plant.EvalBodyPoseInWorld(context, self.hand)
-
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        return ARM_JOINTS

@@ -156,9 +156,6 @@ class Simulation:
         self.plant.SetFreeBodyPose(self.plant_context, body, pose.transform())
         self.plant.SetFreeBodySpatialVelocity(self.plant_context, body, _zero_velocity())
 
-    def arm_positions(self) -> np.ndarray:
-        return self.plant.GetPositions(self.plant_context, self.world.panda)[:7].copy()
-
     # --- replay ----------------------------------------------------------------
     def start_recording(self) -> None:
         if self.visualizer is not None:
