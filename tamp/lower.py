@@ -161,26 +161,28 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         paths[seg] = path
         return True
 
-    def reverse(seg):
-        paths[seg] = paths[seg][::-1]
+    def settle(name, model, extra_seeds, chains, moves):
+        """The first IK solution of `name` from which every straight move in `chains` is free; "" or why not."""
+        for q[name] in anchors(name, model, extra_seeds):
+            if all(chain(*c) for c in chains):
+                return ""
+        if name in q:
+            return f"no {name} configuration with a free straight {moves} ({grasp.name} grasp)"
+        return f"no collision-free IK solution for the {name} pose ({grasp.name} grasp)"
 
-    # Phase 1: the contact-side waypoints from IK, the straight moves chained out from them.
-    for q["grasp"] in anchors("grasp", "all"):
-        if chain("approach", "grasp", "pregrasp", "all") and chain("lift_off", "grasp", "clear", "others") \
-                and chain("lift", "clear", "lift", "held"):
-            break
-    else:
-        return None, (f"no grasp configuration with a free straight approach and lift "
-                      f"({grasp.name} grasp)" if "grasp" in q else f"no collision-free IK solution for the grasp pose ({grasp.name} grasp)")
-    reverse("approach")
-    for q["place"] in anchors("place", "placed", [q["lift"]]):
-        if chain("set_down", "place", "place_high", "others") and chain("lower", "place_high", "preplace", "held") \
-                and chain("retreat", "place", "retreat", "placed"):
-            break
-    else:
-        return None, (f"no place configuration with a free straight placing move and retreat "
-                      f"({grasp.name} grasp)" if "place" in q else f"no collision-free IK solution for the place pose ({grasp.name} grasp)")
-    reverse("set_down"), reverse("lower")
+    # Phase 1: the contact-side waypoints from IK, the straight moves chained out from them
+    # (the approach, set-down and lowering are chained backwards and then reversed).
+    why = settle("grasp", "all", (), [("approach", "grasp", "pregrasp", "all"), ("lift_off", "grasp", "clear", "others"),
+                                      ("lift", "clear", "lift", "held")], "approach and lift")
+    if why:
+        return None, why
+    why = settle("place", "placed", [q["lift"]],
+                 [("set_down", "place", "place_high", "others"), ("lower", "place_high", "preplace", "held"),
+                  ("retreat", "place", "retreat", "placed")], "placing move and retreat")
+    if why:
+        return None, why
+    for seg in ("approach", "set_down", "lower"):
+        paths[seg] = paths[seg][::-1]
     # Phase 2: free moves between them.
     for seg, a, b, model in (("to_pregrasp", None, "pregrasp", "all"), ("transfer", "lift", "preplace", "held"),
                              ("to_home", "retreat", None, "placed")):
