@@ -42,6 +42,12 @@ class LoadedRun:
     nodes: list             # nodes.json entries (believed state, image)
     appearance: np.ndarray | None = None    # signatures of training images (learning.nodes), to recognise the task
     appearance_reach: float | None = None
+    distractors: int = 0                    # as in its training data: what the camera checks render
+
+    def locate(self, rgb: np.ndarray) -> tuple[int | None, float]:
+        """The roadmap node an image lands in (None beyond the nearest node's radius) and its distance."""
+        node, dist = self.roadmap.nearest(self.encode([Observation("camera", rgb)])[0])
+        return (node if node >= 0 and dist <= self.roadmap.radius[node] else None), dist
 
     def encode(self, observations: list[Observation]) -> np.ndarray:
         from learning.train import encode
@@ -83,8 +89,11 @@ def _load_planning_run(path: Path) -> LoadedRun:
     roadmap = Roadmap.load(path)
     if len(nodes) != roadmap.n_nodes:
         raise BadRun(f"run {path} has no nodes.json matching its roadmap (train writes it)")
+    import json
     from learning.nodes import load_appearance
-    return LoadedRun(path, config["task"], model, config, roadmap, nodes, load_appearance(path))
+    meta = json.loads((path / "meta.json").read_text()) if (path / "meta.json").exists() else {}
+    return LoadedRun(path, config["task"], model, config, roadmap, nodes, load_appearance(path),
+                     distractors=int(meta.get("distractors", 0) or 0))
 
 
 def _fit(run: LoadedRun, z: np.ndarray) -> float:
@@ -323,20 +332,11 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
             log(f"path {k + 1} failed: {why}")
         timings["execute_s"] = time.perf_counter() - t0
         if executed is not None:
-            d = executed.as_dict()
             doc.update({"nodes": result.paths[chosen], "states": [believed[n] for n in result.paths[chosen]],
-                        "actions": d["actions"], "support": result.support[chosen], "motion": d["motion"],
-                        "simulation": d["simulation"], "trajectory_file": d["trajectory_file"],
-                        "html_file": d["html_file"]})
-            for key, value in d["timings"].items():
-                timings[f"execute_{key}"] = value
+                        "support": result.support[chosen]})
+            _record_execution(doc, loaded, executed, start, seed, out, result.goal_node, timings)
             doc["simulation"]["reached_goal_state"] = executed.final_state == goal_state
-            if executed.final_state is not None:
-                t0 = time.perf_counter()
-                doc["final_observation"] = _final_check(loaded, executed.final_state, start, seed, out,
-                                                        result.goal_node)
-                timings["final_check_s"] = time.perf_counter() - t0
-                doc["simulation"]["success"] = bool(executed.success and executed.final_state == goal_state)
+            doc["simulation"]["success"] = bool(executed.success and executed.final_state == goal_state)
     t0 = time.perf_counter()
     doc["storyboard_file"] = _write_storyboard(loaded, doc, start, goal, out)
     timings["storyboard_s"] = time.perf_counter() - t0
@@ -346,20 +346,35 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
     return doc
 
 
-def _observer(loaded: LoadedRun, view: str, rng):
-    """Render a state as the camera would see it now (fresh factors), encode it, find its node (None: refused)."""
-    import json
-    from scenes.observe import Renderer, render_seeded
-    meta_path = loaded.path / "meta.json"
-    distractors = int((json.loads(meta_path.read_text()) if meta_path.exists() else {}).get("distractors", 0) or 0)
-    renderer = _RENDERERS.get(loaded.task) or _RENDERERS.setdefault(loaded.task, Renderer(loaded.task))
+def _camera_view(start: Observation, task: str) -> str:
+    """The checks look with the start image's view (when `render` recorded it), else the task's first."""
+    views = get_task(task).views
+    return start.text.get("view") if start.text.get("view") in views else views[0]
 
-    def observe(state: str):
-        rgb, _ = render_seeded(renderer, state, view, int(rng.integers(1 << 30)), distractors)
-        z = loaded.encode([Observation("camera", rgb)])[0]
-        node, dist = loaded.roadmap.nearest(z)
-        return (node if node >= 0 and dist <= loaded.roadmap.radius[node] else None), dist
-    return observe
+
+def _render(loaded: LoadedRun, state: str, view: str, seed: int) -> np.ndarray:
+    """`state` as the camera would see it now: seeded fresh factors, the run's distractors."""
+    from scenes.observe import Renderer, render_seeded
+    renderer = _RENDERERS.get(loaded.task) or _RENDERERS.setdefault(loaded.task, Renderer(loaded.task))
+    return render_seeded(renderer, state, view, seed, loaded.distractors)[0]
+
+
+def _observer(loaded: LoadedRun, view: str, rng):
+    """Render a state (fresh factors), encode it, find its node (None: refused)."""
+    return lambda state: loaded.locate(_render(loaded, state, view, int(rng.integers(1 << 30))))
+
+
+def _record_execution(doc, loaded, executed, start, seed, out, goal_node, timings) -> None:
+    """Copy an execution's keys into plan.json and check its end state's image against the goal node."""
+    d = executed.as_dict()
+    doc.update({"actions": d["actions"], "motion": d["motion"], "simulation": d["simulation"],
+                "trajectory_file": d["trajectory_file"], "html_file": d["html_file"]})
+    for key, value in d["timings"].items():
+        timings[f"execute_{key}"] = value
+    if executed.final_state is not None:
+        t0 = time.perf_counter()
+        doc["final_observation"] = _final_check(loaded, executed.final_state, start, seed, out, goal_node)
+        timings["final_check_s"] = time.perf_counter() - t0
 
 
 def _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, html, seed, log, closed_loop,
@@ -368,8 +383,7 @@ def _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, h
     from pipeline.closed_loop import LoopReport, run_closed_loop, save_repairs as write_repairs
     from tamp.execute import Executor
     rng = np.random.default_rng(seed)
-    rules = get_task(loaded.task)
-    view = start.text.get("view") if start.text.get("view") in rules.views else rules.views[0]
+    view = _camera_view(start, loaded.task)
     executor = Executor(loaded.task, start_state, out, html=html, log=log)
     if closed_loop:
         report = run_closed_loop(loaded, executor, result.start_node, result.goal_node, goal_state, rng=rng,
@@ -389,42 +403,23 @@ def _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, h
                     report.perturbations.append(moved)
         report.reached = executor.state == goal_state
     executed = executor.finish()
-    d = executed.as_dict()
-    doc.update({"actions": d["actions"], "motion": d["motion"], "simulation": d["simulation"],
-                "trajectory_file": d["trajectory_file"], "html_file": d["html_file"],
-                "replans": report.replans, "observed_nodes": report.observed_nodes, "steps": report.steps,
+    doc.update({"replans": report.replans, "observed_nodes": report.observed_nodes, "steps": report.steps,
                 "perturbations": report.perturbations, "stop_reason": report.stop_reason,
                 "executed_nodes": [n for n in report.observed_nodes if n is not None] if closed_loop else doc["nodes"]})
-    doc["simulation"]["final_state"] = executed.final_state
+    _record_execution(doc, loaded, executed, start, seed, out, result.goal_node, timings)
     doc["simulation"]["reached_goal_state"] = bool(report.reached)
     doc["simulation"]["success"] = bool(report.reached)
-    for key, value in d["timings"].items():
-        timings[f"execute_{key}"] = value
-    if executed.final_state is not None:
-        t0 = time.perf_counter()
-        doc["final_observation"] = _final_check(loaded, executed.final_state, start, seed, out, result.goal_node)
-        timings["final_check_s"] = time.perf_counter() - t0
 
 
 def _final_check(loaded: LoadedRun, state: str, start: Observation, seed: int, out: Path, goal_node: int) -> dict:
     """Render the simulated end state as the camera would see it (fresh factors), encode, find its node."""
     from scenes.images import write_png
-    from scenes.observe import Renderer, render_seeded
-    rules = get_task(loaded.task)
-    view = start.text.get("view") if start.text.get("view") in rules.views else rules.views[0]
-    import json
-    meta_path = loaded.path / "meta.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-    distractors = int(meta.get("distractors", 0) or 0)
-    renderer = _RENDERERS.get(loaded.task) or _RENDERERS.setdefault(loaded.task, Renderer(loaded.task))
-    rgb, _ = render_seeded(renderer, state, view, seed + 7919, distractors)
+    view = _camera_view(start, loaded.task)
+    rgb = _render(loaded, state, view, seed + 7919)
     path = out / "final.png"
     write_png(path, rgb, {"task": loaded.task, "state": state, "view": view})
-    obs = Observation(str(path), rgb)
-    z = loaded.encode([obs])[0]
-    node, dist = loaded.roadmap.nearest(z)
-    inside = bool(node >= 0 and dist <= loaded.roadmap.radius[node])
-    return {"image": str(path), "node": node if inside else None, "in_goal_node": bool(inside and node == goal_node),
+    node, dist = loaded.locate(rgb)
+    return {"image": str(path), "node": node, "in_goal_node": node is not None and node == goal_node,
             "distance": round(float(dist), 5)}
 
 
