@@ -25,6 +25,13 @@ from learning.run import load_run                                               
 from learning.train import encode                                                      # noqa: E402
 
 
+def nearest_ratio(points: np.ndarray, roadmap, metric: str) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's distance to its nearest node over that node's radius (> 1: refused), and that node."""
+    d = distances(points, roadmap.centers, metric)
+    k = d.argmin(axis=1)
+    return d[np.arange(len(k)), k] / roadmap.radius[k], k
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("run")
@@ -71,22 +78,18 @@ def main():
                     print(f"{m:<2} {ms:<2} {sel:<4} {sup:<3}  {int(det)}  no clusters (all noise)", flush=True)
                     continue
                 truth = node_states(rm.labels, train_states, rm.n_nodes)
-                near = distances(z_hold, rm.centers, metric)
-                k = near.argmin(axis=1)
+                ratio, k = nearest_ratio(z_hold, rm, metric)
                 node_acc = np.mean([truth[n] == s for n, s in zip(k, hold_states)])
-                refused_img = np.mean(near[np.arange(len(k)), k] > rm.radius[k])
+                refused_img = np.mean(ratio > 1)
                 ps = planning_scores(rm, truth, z_hold, hold_states, task, args.queries, 0)
                 print(f"{m:<2} {ms:<2} {sel:<4} {sup:<3}  {int(det)}  {rm.n_nodes:>4} {rm.n_edges:>4} {edge_correctness(rm, truth, task):5.2f} "
                       f"{(rm.labels < 0).mean():6.2f} {node_acc:9.3f} {refused_img:12.3f} {ps['pct_any']:5.1f} "
                       f"{ps['pct_all']:5.1f} {ps['pct_refused']:8.1f} {ps['pct_unreachable']:8.1f} {fit_s:6.2f}",
                       flush=True)
-                ratio = near[np.arange(len(k)), k] / rm.radius[k]
                 line = (f"      holdout distance/radius of the nearest node: median {np.median(ratio):.2f}, "
                         f"p99 {np.percentile(ratio, 99):.2f}, max {ratio.max():.2f}")
                 if foreign is not None:
-                    fn = distances(foreign, rm.centers, metric)
-                    fk = fn.argmin(axis=1)
-                    fratio = fn[np.arange(len(fk)), fk] / rm.radius[fk]
+                    fratio, _ = nearest_ratio(foreign, rm, metric)
                     line += (f"; foreign images: min {fratio.min():.2f}, p5 {np.percentile(fratio, 5):.2f}, "
                              f"median {np.median(fratio):.2f} (refused at scale 1: {np.mean(fratio > 1):.3f})")
                 print(line, flush=True)
@@ -94,14 +97,11 @@ def main():
                     rs = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
                                      min_support=sup, deterministic=det, radius_scale=scale)
                     ps = planning_scores(rs, truth, z_hold, hold_states, task, args.queries, 0)
-                    k = distances(z_hold, rs.centers, metric).argmin(axis=1)
-                    ratio = near[np.arange(len(k)), k] / rs.radius[k]
+                    scaled, _ = nearest_ratio(z_hold, rs, metric)
                     text = (f"      radius scale {scale}: % any {ps['pct_any']:.1f}, refused {ps['pct_refused']:.1f} %, "
-                            f"holdout images refused {np.mean(ratio > 1):.3f}")
+                            f"holdout images refused {np.mean(scaled > 1):.3f}")
                     if foreign is not None:
-                        fn = distances(foreign, rs.centers, metric)
-                        fk = fn.argmin(axis=1)
-                        text += f", foreign images refused {np.mean(fn[np.arange(len(fk)), fk] > rs.radius[fk]):.3f}"
+                        text += f", foreign images refused {np.mean(nearest_ratio(foreign, rs, metric)[0] > 1):.3f}"
                     print(text, flush=True)
 
 
