@@ -214,12 +214,13 @@ def _state_of(obs: Observation, task: str) -> str | None:
 
 
 def _check_actions(task: str, state: str, actions: list[Action]) -> str:
-    rules = get_task(task)
-    for n, action in enumerate(actions, 1):
-        problem = rules.why_illegal(state, action) if rules.is_state(state) else f"state {state} is not valid"
-        if problem:
-            return f"action {n} ({action}) is illegal in state {state}: {problem}"
-        state = rules.apply(state, action)
+    """The rule the first illegal action breaks (tamp.execute.check_sequence's words), or ""."""
+    from scenes.rules import BadState
+    from tamp.execute import check_sequence
+    try:
+        check_sequence(task, state, actions)
+    except BadState as illegal:
+        return str(illegal)
     return ""
 
 
