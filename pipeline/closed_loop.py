@@ -53,10 +53,10 @@ def paths_avoiding(roadmap, start: int, goal: int, failures: Counter, max_paths:
     bad = {frozenset(uv) for uv, n in failures.items() if n > 0}
     clean = graph.copy()
     clean.remove_edges_from([tuple(e) for e in bad if len(e) == 2 and clean.has_edge(*tuple(e))])
-    for g, weight in ((clean, None), (graph, "w")):
-        if weight:
-            for u, v in g.edges:
-                g[u][v]["w"] = 1 + 10 * (failures.get((u, v), 0) + failures.get((v, u), 0))
+    def penalised(u, v, _data):     # the roadmap's cached graph stays untouched
+        return 1 + 10 * (failures.get((u, v), 0) + failures.get((v, u), 0))
+
+    for g, weight in ((clean, None), (graph, penalised)):
         try:
             out = []
             for p in nx.all_shortest_paths(g, start, goal, weight=weight):
