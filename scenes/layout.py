@@ -48,6 +48,9 @@ class Layout:
     distractors: tuple[ObjectSpec, ...] = ()
     cell_size_m: float = 0.0
     rest_pose: tuple[float, ...] = REST_POSE  # where the arm waits while the camera looks
+    # Physics step (s): 5 ms holds stacks and shelf objects; boxes standing on
+    # tiles hold as well at 10 ms, which runs 1.7x faster (benchmarks/simulation.py).
+    sim_time_step_s: float = 0.005
 
 
 BOX_COLORS = ((0.85, 0.15, 0.12, 1.0), (0.15, 0.6, 0.2, 1.0), (0.15, 0.3, 0.85, 1.0), (0.95, 0.8, 0.1, 1.0))
@@ -104,6 +107,7 @@ LAYOUTS: dict[str, Layout] = {
             "side": Camera(eye=(0.50, -0.80, 0.42), target=(0.52, 0.05, 0.02), fov_y_deg=45, clutter=True),
         },
         tiles=True,
+        sim_time_step_s=0.01,
     ),
     "box_stacking": Layout(
         task="box_stacking",

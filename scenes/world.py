@@ -64,6 +64,11 @@ class World:
 FRICTION = 1.0
 OBJECT_MODULUS_PA = 5e6
 PAD_MODULUS_PA = 1e6
+# Pressure-field mesh sizes: the small finger pads need fine tetrahedra; an
+# object's at 1 cm cut the cost of its contacts (shelf task: idle real-time
+# factor 1.5 -> 2.6, one action 1.5x faster) and hold as well (50/50).
+PAD_RESOLUTION_M = 0.005
+OBJECT_RESOLUTION_M = 0.01
 
 
 def contact_properties(kind: str, sim_friction: float | None):
@@ -80,8 +85,10 @@ def contact_properties(kind: str, sim_friction: float | None):
     if kind == "rigid":
         AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
     else:
-        AddCompliantHydroelasticProperties(resolution_hint=0.005, properties=props,
-                                           hydroelastic_modulus=PAD_MODULUS_PA if kind == "pad" else OBJECT_MODULUS_PA)
+        pad = kind == "pad"
+        AddCompliantHydroelasticProperties(resolution_hint=PAD_RESOLUTION_M if pad else OBJECT_RESOLUTION_M,
+                                           properties=props,
+                                           hydroelastic_modulus=PAD_MODULUS_PA if pad else OBJECT_MODULUS_PA)
     return props
 
 
@@ -221,7 +228,6 @@ ARM_KP = (800.0, 800.0, 800.0, 800.0, 300.0, 200.0, 100.0)
 ARM_KD = (80.0, 80.0, 80.0, 80.0, 25.0, 15.0, 8.0)
 ARM_EFFORT = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)   # N m, the Panda's torque limits
 FINGER_KP, FINGER_KD, FINGER_EFFORT = 1500.0, 10.0, 40.0  # squeezes with <= 40 N (the hand's continuous 70 N)
-SIM_TIME_STEP = 0.005
 ROBOT_MODES = ("free", "planning", "simulated")
 
 
@@ -256,7 +262,7 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     are then added to the checker as shapes, so pass `objects=False`);
     "simulated" — PD-actuated joints and fingers, hydroelastic contact on
     objects and finger pads, a discrete plant (SAP, `time_step` defaults to
-    5 ms); its input port `plant_<panda instance>_desired_state` takes [q; v]
+    the layout's `sim_time_step_s`); its input port `plant_<panda instance>_desired_state` takes [q; v]
     of the 8 actuated joints; `friction` overrides mu there (fault injection).
     `light_rig_count=0` builds no renderer.
     """
@@ -270,9 +276,9 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
         raise ValueError(f"robot must be one of {ROBOT_MODES}, not {robot!r}")
     simulated = robot == "simulated"
     sim_friction = (FRICTION if friction is None else friction) if simulated else None
-    if simulated and time_step <= 0:
-        time_step = SIM_TIME_STEP
     layout = get_layout(task)
+    if simulated and time_step <= 0:
+        time_step = layout.sim_time_step_s
     robot_builder = RobotDiagramBuilder(time_step)
     plant, scene_graph = robot_builder.plant(), robot_builder.scene_graph()
     if simulated:

@@ -48,10 +48,8 @@ def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad:
         bounds.setHigh(i, float(scene.upper[i]))
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
-    checker = scene.checker
-
     def valid(state) -> bool:
-        return bool(checker.CheckConfigCollisionFree(np.array([state[i] for i in range(n)])))
+        return bool(scene.free(np.array([state[i] for i in range(n)])))
 
     setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()

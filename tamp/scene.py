@@ -22,6 +22,10 @@ IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padd
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
 DENSE_STEP_RAD = 0.005      # the dense re-check of every finished path
 TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the panda_hand frame
+# A carried object stays upright within this: an RRT path is otherwise free to
+# turn a held pot upside down (seen: 138 deg), and what is turned over in two
+# pads can slip and land toppled, as it would spill in a real lab.
+CARRY_TILT_MAX_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,8 @@ class PlanningScene:
         self.upper = self.plant.GetPositionUpperLimits()
         self.home = np.array(self.layout.rest_pose, float)
         self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
+        self._fk_context = self.plant.CreateDefaultContext()
+        self._held_up = None                    # the held object's up axis in the hand frame
 
     # --- what stands where -------------------------------------------------
     def set_objects(self, poses: list[ObjectPose], held: tuple[int, object] | None = None) -> None:
@@ -85,6 +91,7 @@ class PlanningScene:
         checker context and costs milliseconds.
         """
         from scenes.shapes import shape_parts
+        self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
         wanted = {f"object{p.index}": ("stand", p) for p in poses}
         if held is not None:
             wanted["held"] = ("held", held[0], tuple(np.round(held[1].GetAsMatrix34().ravel(), 9)))
@@ -110,7 +117,16 @@ class PlanningScene:
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
-        return bool(self.checker.CheckConfigCollisionFree(np.asarray(q, float)))
+        """Collision-free, and a held object upright within CARRY_TILT_MAX_DEG."""
+        q = np.asarray(q, float)
+        return self.upright(q) and bool(self.checker.CheckConfigCollisionFree(q))
+
+    def upright(self, q) -> bool:
+        if self._held_up is None:
+            return True
+        self.plant.SetPositions(self._fk_context, np.asarray(q, float))
+        R_WH = self.plant.EvalBodyPoseInWorld(self._fk_context, self.hand).rotation().matrix()
+        return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
 
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
         """Every segment sampled at `step` rad (max joint displacement), endpoints included."""
@@ -118,6 +134,8 @@ class PlanningScene:
         for qa, qb in zip(path[:-1], path[1:]):
             n = max(1, int(np.ceil(np.max(np.abs(np.subtract(qb, qa))) / step)))
             configs += [np.add(qa, (np.subtract(qb, qa)) * t) for t in np.linspace(0, 1, n + 1)]
+        if not all(self.upright(q) for q in configs[::4]):     # tilt changes slowly: every ~0.02 rad
+            return False
         return all(self.checker.CheckConfigsCollisionFree(configs)) if configs else True
 
     # --- kinematics ------------------------------------------------------------

@@ -120,8 +120,16 @@ class Simulation:
             self.source.UpdateTrajectory(PiecewisePolynomial(samples[:, :1]))
         else:
             self.source.UpdateTrajectory(PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives))
-        self.simulator.AdvanceTo(t0 + trajectory.duration + SETTLE_S)
+        when = {}           # object name -> the segment during which it first toppled or fell
+        t_end = t0 + trajectory.duration + SETTLE_S
+        for name, _, t_seg in [*trajectory.segments, ("settling", 0.0, np.inf)]:
+            self.simulator.AdvanceTo(min(max(t0 + t_seg, self.context.get_time()), t_end))
+            for problem in self.read().problems:     # between cells is expected while carried
+                if "toppled" in problem or "fell" in problem:
+                    when.setdefault(problem.split(" ")[0], name)
         result = self.read()
+        result.problems = [f"{p} during {when[p.split(' ')[0]]}" if p.split(" ")[0] in when else p
+                           for p in result.problems]
         result.sim_time_s = trajectory.duration + SETTLE_S
         result.wall_s = time.perf_counter() - wall
         return result

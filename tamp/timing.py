@@ -1,9 +1,13 @@
 """Time the checked paths within the Panda's joint velocity and acceleration limits.
 
-Each straight joint-space segment gets a synchronised trapezoidal profile and
-the arm stops at every waypoint, so the executed motion lies exactly on the
-segments the checker verified (no corner cutting).  The gripper moves while
-the arm holds still.
+A path of waypoints is timed as one run along its straight joint-space
+segments, so the commanded motion lies exactly on the segments the checker
+verified (no corner cutting): it speeds up on each segment within the joint
+velocity and acceleration limits and slows at each waypoint to what the
+corner allows — the change of joint velocity there may be no more than one
+sample interval at the acceleration limit gives.  Sharp corners (an RRT
+path's) thus come to a near stop; the gentle ones of a straight Cartesian
+move are passed at speed.  The gripper moves while the arm holds still.
 """
 from __future__ import annotations
 
@@ -71,6 +75,77 @@ def segment_profile(qa, qb, v_max=None, a_max=None):
     return T, s, s_dot
 
 
+def path_profile(waypoints, v_max=None, a_max=None):
+    """(duration, q(t), v(t)) of one run through `waypoints`, at rest at both ends.
+
+    Each segment k is parameterised by sigma in [0, w_k], w_k being its time at
+    full speed, so sigma_dot <= 1 keeps every joint within its velocity limit;
+    the segment's acceleration limit and each corner's speed cap (the joint
+    velocity jump there, sigma_dot * |u_k - u_k+1|, at most a_max * SAMPLE_DT)
+    then give a forward-backward pass and per-segment trapezoids.
+    """
+    v_max = VELOCITY_LIMITS * VELOCITY_SHARE if v_max is None else v_max
+    a_max = ACCELERATION_LIMITS * ACCELERATION_SHARE if a_max is None else a_max
+    pts = [np.asarray(q, float) for q in waypoints]
+    pts = [q for k, q in enumerate(pts) if k == 0 or np.abs(q - pts[k - 1]).max() > 1e-12]
+    if len(pts) < 2:
+        q_end = pts[0]
+        return 0.0, (lambda t: q_end), (lambda t: np.zeros_like(q_end))
+    d = np.diff(np.array(pts), axis=0)                        # (n, dof) segment vectors
+    w = np.max(np.abs(d) / v_max, axis=1)                     # time of each segment at full speed
+    u = d / w[:, None]                                        # joint velocity per unit sigma_dot
+    acc = np.min(a_max / np.maximum(np.abs(u), 1e-12), axis=1)   # sigma_ddot limit per segment
+    jump = np.abs(np.diff(u, axis=0))                         # (n-1, dof) velocity change per unit speed
+    caps = np.min(a_max * SAMPLE_DT / np.maximum(jump, 1e-12), axis=1)
+    speed = np.concatenate([[0.0], np.minimum(caps, 1.0), [0.0]])   # at the n+1 waypoints
+    for k in range(len(w)):                                   # forward: what acceleration can reach
+        speed[k + 1] = min(speed[k + 1], np.sqrt(speed[k] ** 2 + 2 * acc[k] * w[k]))
+    for k in reversed(range(len(w))):                         # backward: what braking allows
+        speed[k] = min(speed[k], np.sqrt(speed[k + 1] ** 2 + 2 * acc[k] * w[k]))
+    pieces = [_trapezoid(speed[k], speed[k + 1], w[k], acc[k]) for k in range(len(w))]
+    starts = np.concatenate([[0.0], np.cumsum([p[0] for p in pieces])])
+    T = float(starts[-1])
+
+    def locate(t):
+        k = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(w) - 1))
+        sigma, sigma_dot = pieces[k][1](t - starts[k])
+        return k, sigma, sigma_dot
+
+    def q_of(t):
+        if t >= T:
+            return pts[-1].copy()
+        k, sigma, _ = locate(t)
+        return pts[k] + u[k] * sigma
+
+    def v_of(t):
+        if t >= T:
+            return np.zeros_like(pts[-1])
+        k, _, sigma_dot = locate(t)
+        return u[k] * sigma_dot
+
+    return T, q_of, v_of
+
+
+def _trapezoid(v0: float, v1: float, length: float, a: float):
+    """(duration, f(t) -> (sigma, sigma_dot)) from speed v0 to v1 over `length`, cruising at most at 1."""
+    peak = min(1.0, np.sqrt(max((2 * a * length + v0 * v0 + v1 * v1) / 2, max(v0, v1) ** 2)))
+    t_up, t_down = (peak - v0) / a, (peak - v1) / a
+    d_up, d_down = (peak * peak - v0 * v0) / (2 * a), (peak * peak - v1 * v1) / (2 * a)
+    t_cruise = max(length - d_up - d_down, 0.0) / peak if peak > 0 else 0.0
+    T = t_up + t_cruise + t_down
+
+    def f(t):
+        t = min(max(t, 0.0), T)
+        if t < t_up:
+            return v0 * t + 0.5 * a * t * t, v0 + a * t
+        if t < t_up + t_cruise:
+            return d_up + peak * (t - t_up), peak
+        r = T - t
+        return length - (v1 * r + 0.5 * a * r * r), v1 + a * r
+
+    return T, f
+
+
 def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Trajectory:
     """`pieces`: ("move", [q0, q1, ...], name) or ("gripper", "close" | "open", name), in order."""
     t_now, q_now, g_now = 0.0, np.asarray(q_start, float), gripper_start
@@ -82,17 +157,14 @@ def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Tra
     for kind, arg, name in pieces:
         t_begin = t_now
         if kind == "move":
-            for qa, qb in zip(arg[:-1], arg[1:]):
-                qa, qb = np.asarray(qa, float), np.asarray(qb, float)
-                T, s, s_dot = segment_profile(qa, qb)
-                if T <= 0.0:
-                    continue
+            T, q_of, v_of = path_profile(arg)
+            if T > 0.0:
                 n = max(1, int(np.ceil(T / SAMPLE_DT)))
                 for k in range(1, n + 1):
                     t = T * k / n
-                    emit(t_now + t, qa + (qb - qa) * s(t), (qb - qa) * s_dot(t), g_now)
+                    emit(t_now + t, q_of(t), v_of(t), g_now)
                 t_now += T
-                q_now = qb
+                q_now = np.asarray(arg[-1], float)
         elif kind == "gripper":
             target = FINGER_CLOSED if arg == "close" else FINGER_OPEN
             events.append((t_now, arg))

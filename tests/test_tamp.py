@@ -11,8 +11,8 @@ from scenes.rules import Action, BadState, get_task
 from tamp.execute import check_sequence, execute
 from tamp.scene import PlanningScene, poses_for_state
 from tamp.simulate import Faults
-from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SETTLE_S, VELOCITY_LIMITS, VELOCITY_SHARE,
-                         build_trajectory, segment_profile)
+from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
+                         VELOCITY_SHARE, build_trajectory, path_profile, segment_profile)
 
 CASES = {
     "box_manipulation": ("110100100", [Action(1, 2)]),
@@ -86,6 +86,31 @@ def test_timing_respects_limits_and_ends_at_rest():
     traj = build_trajectory([("move", [qa, qb], "m"), ("gripper", "close", "close")], qa)
     assert abs(traj.duration - T - GRIPPER_S - SETTLE_S) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
     assert np.allclose(traj.q[-1], qb)
+
+
+def test_path_profile_glides_through_gentle_corners_and_stops_at_sharp_ones():
+    # A gently curving path (a straight Cartesian move's IK samples) is passed at speed...
+    angles = np.linspace(0, 0.3, 8)
+    gentle = [np.array([0.4 * k, 0.05 * np.sin(a), 0, 0, 0, 0, 0]) for k, a in enumerate(angles)]
+    T, q_of, v_of = path_profile(gentle)
+    stop_and_go = sum(segment_profile(a, b)[0] for a, b in zip(gentle[:-1], gentle[1:]))
+    assert T < 0.7 * stop_and_go
+    ts = np.arange(0, T, 0.001)
+    v = np.array([v_of(t) for t in ts])
+    assert np.all(np.abs(v) <= VELOCITY_LIMITS * VELOCITY_SHARE + 1e-9)
+    a_max = ACCELERATION_LIMITS * ACCELERATION_SHARE     # within the limit, plus at most one corner's jump a step
+    assert np.all(np.abs(np.diff(v, axis=0)) <= a_max * (0.001 * 1.01 + SAMPLE_DT))
+    assert np.allclose(q_of(0), gentle[0]) and np.allclose(q_of(T), gentle[-1]) and not v_of(T).any()
+    # ...and every commanded point lies on one of the checked segments.
+    def distance_to_path(q):
+        return min(np.linalg.norm(q - (p0 + np.clip((q - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1) * (p1 - p0)))
+                   for p0, p1 in zip(gentle[:-1], gentle[1:]))
+    assert max(distance_to_path(q_of(t)) for t in ts[::20]) < 1e-9
+    # A right-angle corner is taken almost at rest: the velocity barely jumps there.
+    corner = [np.zeros(7), np.array([1.0, 0, 0, 0, 0, 0, 0]), np.array([1.0, 1.0, 0, 0, 0, 0, 0])]
+    T, q_of, v_of = path_profile(corner)
+    t_corner = min(np.arange(0, T, 0.0005), key=lambda t: np.linalg.norm(q_of(t) - corner[1]))
+    assert np.abs(v_of(t_corner)).max() <= ACCELERATION_LIMITS.max() * SAMPLE_DT * 1.05
 
 
 def test_fault_fingers_that_do_not_close_is_caught_by_the_verdict():
