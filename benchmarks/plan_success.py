@@ -90,7 +90,11 @@ def main() -> int:
         plan_s, sim_s, lengths, sim_lengths, failures = [], [], [], [], []
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
-            for k in tqdm(range(args.pairs), desc=f"{task} plan", unit="pair", file=sys.stderr):
+            bar = tqdm(range(args.pairs), desc=f"{task} plan", unit="pair", file=sys.stderr)
+            for k in bar:
+                # running figures, so that a cut-short run still tells them
+                bar.set_postfix(ok=ok, refused=refused, sim=f"{sim_ok}/{sim_n}",
+                                sim_s=f"{np.median(sim_s):.1f}" if sim_s else "-", refresh=False)
                 a, b = rng.choice(len(states), size=2, replace=False)
                 s_png = render(renderer, task, states[a], args.seed * 10 + 2 * k, tmp / "s.png", rng)
                 g_png = render(renderer, task, states[b], args.seed * 10 + 2 * k + 1, tmp / "g.png", rng)
