@@ -155,7 +155,7 @@ def load_run(run: str | Path):
     except (SafetensorError, OSError, ValueError) as e:
         raise BadRun(f"{weights} is not a readable safetensors file: {e}") from None
     cfg = TrainConfig.from_dict(config["hyperparameters"])
-    model = make_model(cfg)
+    model = make_model(cfg, seeded=False)      # the weights are loaded below
     try:
         if model.net is None:
             model.load_tensors(tensors)

@@ -16,9 +16,15 @@ from learning.models.pca import PCAModel
 from learning.models.siamese import SiameseModel
 
 
-def make_model(cfg: TrainConfig):
-    """A fresh model, its weights initialised from `cfg.seed` (same seed, same model)."""
-    seed_everything(cfg.seed)
+def make_model(cfg: TrainConfig, seeded: bool = True):
+    """A fresh model, its weights initialised from `cfg.seed` (same seed, same model).
+
+    `seeded=False` for a model whose weights are loaded next: seeding turns on
+    torch's deterministic mode, whose first call imports torch._inductor (~3 s
+    of every `plan`).
+    """
+    if seeded:
+        seed_everything(cfg.seed)
     if cfg.model == "pca":
         return PCAModel(cfg)
     if cfg.model == "raw":
