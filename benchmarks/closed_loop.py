@@ -47,7 +47,7 @@ def main() -> int:
         states = get_task(task).states()
         renderer = Renderer(task)
         open_ok = closed_ok = perturbed = refused = 0
-        replans, extra = [], []
+        replans, extra, failures = [], [], []
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
             for k in tqdm(range(args.pairs), desc=task, unit="pair", file=sys.stderr):
@@ -67,6 +67,8 @@ def main() -> int:
                     continue
                 open_ok += docs["open"]["simulation"]["success"]
                 closed_ok += docs["closed"]["simulation"]["success"]
+                if not docs["closed"]["simulation"]["success"]:
+                    failures.append(f"{states[a]} -> {states[b]}: {docs['closed'].get('stop_reason', '?')}")
                 perturbed += bool(docs["closed"].get("perturbations"))
                 n = docs["closed"]["replans"]
                 replans.append(n)
@@ -76,6 +78,8 @@ def main() -> int:
         print(f"| {task} | {done} | {100 * open_ok / max(done, 1):.1f} % | {100 * closed_ok / max(done, 1):.1f} % | "
               f"{perturbed} | {np.mean(replans) if replans else 0:.2f} | "
               f"{np.median(extra) if extra else float('nan'):.1f} |", flush=True)
+        for line in failures:
+            print(f"  closed loop failed, {task} {line}", file=sys.stderr)
     return 0
 
 
