@@ -21,6 +21,7 @@ from tamp.timing import Trajectory
 
 SETTLE_S = 0.3              # simulated after each action before the verdict
 TOPPLED_DEG = 20.0          # an object leaning more than this has toppled
+FELL_Z_M = -0.02            # an object this far below the table top has fallen off it
 RECORD_PERIOD_S = 0.04      # meshcat replay frame period (25 frames/s)
 
 
@@ -120,23 +121,23 @@ class Simulation:
             self.source.UpdateTrajectory(PiecewisePolynomial(samples[:, :1]))
         else:
             self.source.UpdateTrajectory(PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives))
-        when = {}           # object name -> the segment during which it first toppled or fell
+        when = {}           # object index -> the segment during which it first toppled or fell
         t_end = t0 + trajectory.duration + SETTLE_S
         for name, _, t_seg in [*trajectory.segments, ("settling", 0.0, np.inf)]:
             self.simulator.AdvanceTo(min(max(t0 + t_seg, self.context.get_time()), t_end))
-            for problem in self.read().problems:     # between cells is expected while carried
-                if "toppled" in problem or "fell" in problem:
-                    when.setdefault(problem.split(" ")[0], name)
-        result = self.read()
-        result.problems = [f"{p} during {when[p.split(' ')[0]]}" if p.split(" ")[0] in when else p
-                           for p in result.problems]
+            for reading in self.read().readings:     # between cells is expected while carried
+                if _lost(reading):
+                    when.setdefault(reading.index, name)
+        result = self.read(when)
         result.sim_time_s = trajectory.duration + SETTLE_S
         result.wall_s = time.perf_counter() - wall
         return result
 
     # --- reading back --------------------------------------------------------
-    def read(self) -> SimulationResult:
+    def read(self, when: dict[int, str] | None = None) -> SimulationResult:
+        """The objects' poses and the state they make; `when`: object index -> segment it was lost in."""
         from pydrake.math import RollPitchYaw
+        when = when or {}
         readings, problems = [], []
         for i, body in enumerate(self.world.objects):
             X = self.plant.EvalBodyPoseInWorld(self.plant_context, body)
@@ -146,13 +147,13 @@ class Simulation:
             yaw = float(RollPitchYaw(X.rotation()).yaw_angle())
             cell = cell_of(self.task, xyz) if tilt <= TOPPLED_DEG else None
             name = self.world.layout.objects[i].name
-            if tilt > TOPPLED_DEG:
-                problems.append(f"{name} toppled ({tilt:.0f} deg)")
-            elif xyz[2] < -0.02:
-                problems.append(f"{name} fell off the table (z = {xyz[2]:.2f} m)")
+            reading = ObjectReading(i, xyz, yaw, tilt, cell)
+            lost = _lost(reading)
+            if lost:
+                problems.append(f"{name} {lost}" + (f" during {when[i]}" if i in when else ""))
             elif cell is None:
                 problems.append(f"{name} stands between cells at ({xyz[0]:.3f}, {xyz[1]:.3f}, {xyz[2]:.3f})")
-            readings.append(ObjectReading(i, xyz, yaw, tilt, cell))
+            readings.append(reading)
         state = None if problems else state_from_positions(self.task, [r.xyz for r in readings])
         if state is None and not problems:
             problems.append("two objects in one cell")
@@ -173,6 +174,15 @@ class Simulation:
         if self.visualizer is not None:
             self.visualizer.StopRecording()
             self.visualizer.PublishRecording()
+
+
+def _lost(reading: ObjectReading) -> str:
+    """Why an object is out of play (toppled or fallen off the table), or ""."""
+    if reading.tilt_deg > TOPPLED_DEG:
+        return f"toppled ({reading.tilt_deg:.0f} deg)"
+    if reading.xyz[2] < FELL_Z_M:
+        return f"fell off the table (z = {reading.xyz[2]:.2f} m)"
+    return ""
 
 
 def _zero_velocity():
