@@ -49,7 +49,7 @@ def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad:
     space.setBounds(bounds)
     setup = og.SimpleSetup(space)
     def valid(state) -> bool:
-        return bool(scene.free(np.array([state[i] for i in range(n)])))
+        return scene.free(np.array([state[i] for i in range(n)]))     # a Python bool, as OMPL needs
 
     setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()

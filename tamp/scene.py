@@ -80,7 +80,6 @@ class PlanningScene:
         self.upper = self.plant.GetPositionUpperLimits()
         self.home = np.array(self.layout.rest_pose, float)
         self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
-        self._fk_context = self.plant.CreateDefaultContext()
         self._held_up = None                    # the held object's up axis in the hand frame
 
     # --- what stands where -------------------------------------------------
@@ -124,8 +123,7 @@ class PlanningScene:
     def upright(self, q) -> bool:
         if self._held_up is None:
             return True
-        self.plant.SetPositions(self._fk_context, np.asarray(q, float))
-        R_WH = self.plant.EvalBodyPoseInWorld(self._fk_context, self.hand).rotation().matrix()
+        R_WH = self.tcp_pose(q).rotation().matrix()      # the TCP frame is the hand's, shifted
         return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
 
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
