@@ -43,38 +43,6 @@ class Trajectory:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
-def segment_profile(qa, qb, v_max=None, a_max=None):
-    """(duration, s(t), sdot(t)) of a synchronised trapezoid from qa to qb (s from 0 to 1)."""
-    v_max = VELOCITY_LIMITS * VELOCITY_SHARE if v_max is None else v_max
-    a_max = ACCELERATION_LIMITS * ACCELERATION_SHARE if a_max is None else a_max
-    d = np.abs(np.subtract(qb, qa))
-    moving = d > 1e-12
-    if not moving.any():
-        return 0.0, (lambda t: 1.0), (lambda t: 0.0)
-    sd = float(np.min(v_max[moving] / d[moving]))      # peak ds/dt
-    sdd = float(np.min(a_max[moving] / d[moving]))     # ds/dt^2
-    if sd * sd / sdd >= 1.0:                             # never reaches cruise: triangle
-        sd = np.sqrt(sdd)
-        ta, T = sd / sdd, 2 * sd / sdd
-    else:
-        ta = sd / sdd
-        T = 1.0 / sd + ta
-
-    def s(t):
-        t = min(max(t, 0.0), T)
-        if t < ta:
-            return 0.5 * sdd * t * t
-        if t > T - ta:
-            return 1.0 - 0.5 * sdd * (T - t) ** 2
-        return 0.5 * sdd * ta * ta + sd * (t - ta)
-
-    def s_dot(t):
-        t = min(max(t, 0.0), T)
-        return sdd * t if t < ta else (sdd * (T - t) if t > T - ta else sd)
-
-    return T, s, s_dot
-
-
 def path_profile(waypoints, v_max=None, a_max=None):
     """(duration, q(t), v(t)) of one run through `waypoints`, at rest at both ends.
 

@@ -12,7 +12,7 @@ from tamp.execute import check_sequence, execute
 from tamp.scene import PlanningScene, poses_for_state
 from tamp.simulate import Faults
 from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
-                         VELOCITY_SHARE, build_trajectory, path_profile, segment_profile)
+                         VELOCITY_SHARE, build_trajectory, path_profile)
 
 CASES = {
     "box_manipulation": ("110100100", [Action(1, 2)]),
@@ -76,10 +76,10 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
 
 def test_timing_respects_limits_and_ends_at_rest():
     qa, qb = np.zeros(7), np.array([1.0, -0.5, 0.2, 0.0, 0.3, 0.0, -0.1])
-    T, s, s_dot = segment_profile(qa, qb)
-    assert s(0) == 0 and abs(s(T) - 1) < 1e-12 and s_dot(T) == 0
+    T, q_of, v_of = path_profile([qa, qb])      # one segment: a synchronised trapezoid
+    assert np.array_equal(q_of(0), qa) and np.allclose(q_of(T * (1 - 1e-12)), qb, atol=1e-9) and not v_of(T).any()
     ts = np.linspace(0, T, 2001)
-    v = np.array([(qb - qa) * s_dot(t) for t in ts])
+    v = np.array([v_of(t) for t in ts])
     a = np.diff(v, axis=0) / np.diff(ts)[:, None]
     assert np.all(np.abs(v) <= VELOCITY_LIMITS * VELOCITY_SHARE + 1e-9)
     assert np.all(np.abs(a) <= ACCELERATION_LIMITS * ACCELERATION_SHARE * 1.01)
@@ -93,7 +93,7 @@ def test_path_profile_glides_through_gentle_corners_and_stops_at_sharp_ones():
     angles = np.linspace(0, 0.3, 8)
     gentle = [np.array([0.4 * k, 0.05 * np.sin(a), 0, 0, 0, 0, 0]) for k, a in enumerate(angles)]
     T, q_of, v_of = path_profile(gentle)
-    stop_and_go = sum(segment_profile(a, b)[0] for a, b in zip(gentle[:-1], gentle[1:]))
+    stop_and_go = sum(path_profile([a, b])[0] for a, b in zip(gentle[:-1], gentle[1:]))
     assert T < 0.7 * stop_and_go
     ts = np.arange(0, T, 0.001)
     v = np.array([v_of(t) for t in ts])
