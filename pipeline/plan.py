@@ -148,16 +148,21 @@ def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
     return best
 
 
+def _recognise(obs: Observation, role: str, runs: list[LoadedRun]) -> str | None:
+    """recognise_task, its refusal naming the image's role ("start"/"goal")."""
+    try:
+        return recognise_task(obs, runs)
+    except PlanRefused as refusal:
+        raise PlanRefused(f"{role} {refusal}") from None
+
+
 def _other_task_check(loaded: LoadedRun, start: Observation, goal: Observation) -> None:
     """Refuse an image that looks like another task's scene more than like this run's."""
     runs = [loaded] + [r for r in (load_planning_run(f) for f in _defaults()) if r.task != loaded.task]
     if len(runs) < 2 or loaded.appearance is None:
         return
     for obs, role in ((start, "start"), (goal, "goal")):
-        try:
-            seen = recognise_task(obs, runs)
-        except PlanRefused as refusal:
-            raise PlanRefused(f"{role} {refusal}") from None
+        seen = _recognise(obs, role, runs)
         if seen is not None and seen != loaded.task:
             raise PlanRefused(f"{role} image {obs.path} looks like a {seen} scene, not {loaded.task}")
 
@@ -178,12 +183,7 @@ def choose_run(start: Observation, goal: Observation, task: str | None, run: str
         return loaded
     runs = [load_planning_run(folder) for folder in _defaults()]
     if runs and all(r.appearance is not None for r in runs):
-        seen = []
-        for obs, role in ((start, "start"), (goal, "goal")):
-            try:
-                seen.append(recognise_task(obs, runs))
-            except PlanRefused as refusal:
-                raise PlanRefused(f"{role} {refusal}") from None
+        seen = [_recognise(start, "start", runs), _recognise(goal, "goal", runs)]
         if seen[0] != seen[1]:
             raise PlanRefused(f"start and goal show different tasks ({seen[0]} and {seen[1]})")
         chosen = next(r for r in runs if r.task == seen[0])
