@@ -19,7 +19,7 @@ from scenes.files import atomic_write_json
 from scenes.images import write_png
 
 THUMBNAIL_PX = 128
-APPEARANCE_IMAGES = 256      # training images kept as small signatures, to tell this task's scenes from others'
+APPEARANCE_IMAGES = 1024     # training images kept as small signatures, to tell this task's scenes from others'
 SIGNATURE_PX = 32
 
 
@@ -30,6 +30,13 @@ def signature(rgb: np.ndarray) -> np.ndarray:
     small = cv2.resize(grey, (SIGNATURE_PX, SIGNATURE_PX), interpolation=cv2.INTER_AREA).ravel()
     small -= small.mean()
     return small / max(float(small.std()), 1e-6)
+
+
+def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Mean squared difference between every row of a and every row of b, by one matrix product (no n x m x D array)."""
+    a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
+    d = (a * a).mean(1)[:, None] + (b * b).mean(1)[None, :] - (2.0 / a.shape[1]) * (a @ b.T)
+    return np.maximum(d, 0.0)
 
 
 def write_appearance(run: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:

@@ -113,8 +113,8 @@ APPEARANCE_MARGIN = 1.15    # a scene is "known" within 1.15x the farthest train
 def _appearance_reach(run: LoadedRun) -> float:
     """How far from its nearest neighbour a training image of this run can lie (leave one out, max)."""
     if run.appearance_reach is None:
-        a = run.appearance
-        d = ((a[:, None, :] - a[None, :, :]) ** 2).mean(-1)
+        from learning.nodes import signature_distances
+        d = signature_distances(run.appearance, run.appearance)
         np.fill_diagonal(d, np.inf)
         run.appearance_reach = float(d.min(1).max())
     return run.appearance_reach
@@ -129,7 +129,7 @@ def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
     their own spread (noise, another world).
     """
     import cv2
-    from learning.nodes import signature
+    from learning.nodes import signature, signature_distances
     grey = cv2.cvtColor(np.ascontiguousarray(obs.rgb), cv2.COLOR_RGB2GRAY)
     if float(grey.std()) < BLANK_STD:
         raise PlanRefused(f"image {obs.path} is blank (uniform): it shows no scene")
@@ -138,7 +138,7 @@ def recognise_task(obs: Observation, runs: list[LoadedRun]) -> str | None:
     for run in runs:
         if run.appearance is None:
             continue
-        d = float(np.min(np.mean((run.appearance - sig[None, :]) ** 2, axis=1)))
+        d = float(signature_distances(run.appearance, sig[None, :]).min())
         if d < best_d:      # the nearest training image decides the task; its own spread decides "known"
             best, best_d = run.task, d
             best_ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
