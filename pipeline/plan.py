@@ -395,8 +395,11 @@ def _run_with_faults(doc, loaded, result, start_state, goal_state, start, out, h
             _RUNS.pop(str(loaded.path.resolve()), None)
     else:
         report = LoopReport(False)
-        for action in (Action(*a) for a in result.actions[0]):
-            verdict = executor.step(action, slip=bool(rng.uniform() < slip))
+        actions = [Action(*a) for a in result.actions[0]]
+        for k, action in enumerate(actions):
+            # Home between actions only where someone may move objects meanwhile (the arm must be out of the way).
+            home = k == len(actions) - 1 or perturb > 0
+            verdict = executor.step(action, slip=bool(rng.uniform() < slip), home=home)
             report.steps.append({"action": action.as_dict(), "verdict": verdict})
             if len(report.perturbations) < perturb_max and rng.uniform() < perturb:
                 moved = executor.perturb(rng)

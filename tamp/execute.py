@@ -138,15 +138,17 @@ class Executor:
         self.trajectories: list = []
         self.state: str | None = start_state
 
-    def step(self, action: Action, expected: str | None = None, slip: bool = False) -> dict:
-        """Lower and simulate one action; the verdict dict (success against `expected`, else the rules')."""
+    def step(self, action: Action, expected: str | None = None, slip: bool = False, home: bool = True) -> dict:
+        """Lower and simulate one action; the verdict dict (success against `expected`, else the rules').
+
+        `home=False`: the arm stays at the retreat pose, for an open-loop next action (no camera look between)."""
         r = self.result
         want = expected
         if want is None and self.state is not None and self.rules.is_legal(self.state, action):
             want = self.rules.apply(self.state, action)
         r.actions.append(action)
         t0 = time.perf_counter()
-        motion: ActionMotion = lower_action(self.scene, self.sim.read().poses(), action, self.q_start)
+        motion: ActionMotion = lower_action(self.scene, self.sim.read().poses(), action, self.q_start, home)
         r.timings["lowering_s"] += time.perf_counter() - t0
         r.motions.append(motion)
         n = len(r.actions)
@@ -228,8 +230,8 @@ def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | 
     """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure)."""
     expected = check_sequence(task, start_state, actions)
     executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
-    for action, want in zip(actions, expected):
-        if not executor.step(action, want)["success"]:
+    for k, (action, want) in enumerate(zip(actions, expected)):
+        if not executor.step(action, want, home=k == len(actions) - 1)["success"]:
             break
     result = executor.finish()
     result.actions = list(actions)

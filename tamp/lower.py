@@ -1,7 +1,9 @@
 """Lower one pick-and-place action to a checked, timed Panda trajectory.
 
 Waypoints: start -> pregrasp -> grasp -> (close) -> lift -> preplace ->
-place -> (open) -> retreat -> home.  Free moves (start->pregrasp,
+place -> (open) -> retreat -> home (the last leg only when the arm must be
+out of the camera's way after the action: open-loop plans go from one
+retreat straight to the next pregrasp).  Free moves (start->pregrasp,
 lift->preplace, retreat->home) go through `plan_path`; the approach, lift,
 place and retreat are straight joint-space segments between IK solutions
 seeded from each other, checked like the rest.  Collision models per stage:
@@ -111,7 +113,7 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
 
 
 def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start,
-               at_pick: Approach, at_place: Approach):
+               at_pick: Approach, at_place: Approach, home: bool = True):
     """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason)."""
     from pydrake.math import RigidTransform
     others = [p for p in poses if p.index != target.index]
@@ -184,8 +186,10 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     for seg in ("approach", "set_down", "lower"):
         paths[seg] = paths[seg][::-1]
     # Phase 2: free moves between them.
-    for seg, a, b, model in (("to_pregrasp", None, "pregrasp", "all"), ("transfer", "lift", "preplace", "held"),
-                             ("to_home", "retreat", None, "placed")):
+    free_moves = [("to_pregrasp", None, "pregrasp", "all"), ("transfer", "lift", "preplace", "held")]
+    if home:
+        free_moves.append(("to_home", "retreat", None, "placed"))
+    for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         result = plan_path(scene, q_start if a is None else q[a], scene.home if b is None else q[b])
         if result.path is None:
@@ -193,7 +197,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         paths[seg] = (result.method, result.path)
     order = [("to_pregrasp", "all"), ("approach", "all"), ("close", None), ("lift_off", "others"),
              ("lift", "held"), ("transfer", "held"), ("lower", "held"), ("set_down", "others"), ("open", None),
-             ("retreat", "placed"), ("to_home", "placed")]
+             ("retreat", "placed")] + ([("to_home", "placed")] if home else [])
     segments = []
     for seg, model in order:
         if model is None:
@@ -205,8 +209,11 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     return segments, ""
 
 
-def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start) -> ActionMotion:
-    """Grasp, IK, motion and timing for `action` with the objects at `poses` (their true poses)."""
+def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,
+                 home: bool = True) -> ActionMotion:
+    """Grasp, IK, motion and timing for `action` with the objects at `poses` (their true poses).
+
+    `home=False` ends the trajectory at the retreat pose (the next action starts there)."""
     t0 = time.perf_counter()
     task = scene.task
     target = object_in_cell(task, poses, action.pick)
@@ -220,7 +227,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
     candidates = grasps_for(task, target.index)
     for n, grasp in enumerate(candidates, 1):
         segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
-                                      approach_for(task, action.pick), approach_for(task, action.place))
+                                      approach_for(task, action.pick), approach_for(task, action.place), home)
         if segments is None:
             reasons.append(reason)
             continue
