@@ -32,9 +32,6 @@ from tamp.timing import Trajectory, build_trajectory
 EXTRA_SEEDS = ((0.0, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785), (0.0, -0.3, 0.0, -2.6, 0.0, 2.3, 0.785),
                (0.4, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785), (-0.4, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785))
 
-# Timed faster (tamp.timing FREE_*): nothing held, and each ends at rest short of any contact.
-EMPTY_HANDED_FREE_MOVES = ("to_pregrasp", "to_home")
-
 
 @dataclass
 class ActionMotion:
@@ -234,8 +231,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
         if segments is None:
             reasons.append(reason)
             continue
-        pieces = [("gripper", name, name) if method == "gripper" else
-                  ("move", path, name, "free") if name in EMPTY_HANDED_FREE_MOVES else ("move", path, name)
+        pieces = [("gripper", name, name) if method == "gripper" else ("move", path, name)
                   for name, method, path, _ in segments]
         trajectory = build_trajectory(pieces, q_start)
         scene.set_objects(poses)

@@ -22,10 +22,6 @@ VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
 ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 VELOCITY_SHARE = 0.7
 ACCELERATION_SHARE = 0.6
-# Free moves with empty hands away from contact (to the pregrasp, back home) may go faster: nothing can slip
-# and each ends at rest before the slow, straight contact-side moves begin.
-FREE_VELOCITY_SHARE = 0.9
-FREE_ACCELERATION_SHARE = 0.9
 SAMPLE_DT = 0.01
 GRIPPER_S = 0.4             # closing or opening, arm still
 SETTLE_S = 0.15            # after each gripper move
@@ -119,21 +115,17 @@ def _trapezoid(v0: float, v1: float, length: float, a: float):
 
 
 def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Trajectory:
-    """`pieces`: ("move", [q0, q1, ...], name[, "free"]) or ("gripper", "close" | "open", name), in order.
-
-    A move marked "free" (empty hands, away from contact) is timed at the FREE_* shares of the limits."""
+    """`pieces`: ("move", [q0, q1, ...], name) or ("gripper", "close" | "open", name), in order."""
     t_now, q_now, g_now = 0.0, np.asarray(q_start, float), gripper_start
     ts, qs, vs, gs, events, segments = [0.0], [q_now], [np.zeros_like(q_now)], [g_now], [], []
 
     def emit(t, q, v, g):
         ts.append(t); qs.append(q); vs.append(v); gs.append(g)
 
-    for kind, arg, name, *mark in pieces:
+    for kind, arg, name in pieces:
         t_begin = t_now
         if kind == "move":
-            free = mark == ["free"]
-            T, q_of, v_of = path_profile(arg, VELOCITY_LIMITS * FREE_VELOCITY_SHARE if free else None,
-                                         ACCELERATION_LIMITS * FREE_ACCELERATION_SHARE if free else None)
+            T, q_of, v_of = path_profile(arg)
             if T > 0.0:
                 n = max(1, int(np.ceil(T / SAMPLE_DT)))
                 for k in range(1, n + 1):

@@ -12,9 +12,8 @@ from tamp.execute import check_sequence, execute
 from tamp.scene import PlanningScene, poses_for_state
 from tamp.simulate import Faults
 from tamp.lower import lower_action
-from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, FREE_ACCELERATION_SHARE, FREE_VELOCITY_SHARE,
-                         GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS, VELOCITY_SHARE, build_trajectory,
-                         path_profile)
+from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
+                         VELOCITY_SHARE, build_trajectory, path_profile)
 
 CASES = {
     "box_manipulation": ("110100100", [Action(1, 2)]),
@@ -88,17 +87,6 @@ def test_timing_respects_limits_and_ends_at_rest():
     traj = build_trajectory([("move", [qa, qb], "m"), ("gripper", "close", "close")], qa)
     assert abs(traj.duration - T - GRIPPER_S - SETTLE_S) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
     assert np.allclose(traj.q[-1], qb)
-
-
-def test_a_free_move_is_faster_but_within_its_own_shares():
-    qa, qb = np.zeros(7), np.array([1.5, -0.8, 0.2, 0.0, 0.3, 0.0, -0.1])
-    slow = build_trajectory([("move", [qa, qb], "m")], qa)
-    fast = build_trajectory([("move", [qa, qb], "m", "free")], qa)
-    assert fast.duration < 0.85 * slow.duration and np.allclose(fast.q[-1], qb) and not fast.v[-1].any()
-    assert np.abs(fast.v).max(0).max() > (VELOCITY_LIMITS * VELOCITY_SHARE).max()     # it does use the higher share
-    assert np.all(np.abs(fast.v) <= VELOCITY_LIMITS * FREE_VELOCITY_SHARE + 1e-9)
-    a = np.diff(fast.v, axis=0) / np.diff(fast.t)[:, None]
-    assert np.all(np.abs(a) <= ACCELERATION_LIMITS * FREE_ACCELERATION_SHARE * 1.01)
 
 
 def test_an_action_without_the_way_home_ends_at_its_retreat_and_is_shorter():
