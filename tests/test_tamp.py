@@ -9,9 +9,9 @@ import pytest
 from conftest import ROOT
 from scenes.rules import Action, BadState, get_task
 from tamp.execute import check_sequence, execute
+from tamp.lower import lower_action
 from tamp.scene import PlanningScene, poses_for_state
 from tamp.simulate import Faults
-from tamp.lower import lower_action
 from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
                          VELOCITY_SHARE, build_trajectory, path_profile)
 
