@@ -9,7 +9,11 @@ rebuilt from the run's encodings, as `train` would have built it).  The table is
 columns, bold marks, CSV and t-SNE figure as `cli.py benchmark`.
 
     .venv/bin/python benchmarks/family_table.py --data DIR --out OUT [--models raw,pca,pc-siamese,ce-siamese,ae:3]
-        [--augment N] [--seed 0] [--queries 1000] [--title TEXT]
+        [--augment N] [--seed 0] [--queries 1000] [--reuse-from PLAIN_OUT]
+
+An augmented table (`--augment N`) reuses, for the models that never see augmented tuples (CE-Siamese, AE,
+beta-VAE, PCA, raw: checked on the data, `learning.train.sees_augmented_tuples`), the plain table's runs
+of the same data: `--reuse-from PLAIN_OUT` names that table's OUT.  Those runs are read, never changed.
 
 DIR is a dataset folder that `cli.py collect` wrote (DIR/train, DIR/holdout); OUT gets runs/, table.md,
 table.csv, tsne.png and rows.json.
@@ -17,6 +21,7 @@ table.csv, tsne.png and rows.json.
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -39,9 +44,10 @@ ROADMAP_KEYS = ("min_cluster_size", "min_samples", "cluster_selection", "min_edg
                 "radius_scale")
 
 
-def reusable(run: Path, hyper: dict, data: Path) -> str | None:
+def reusable(run: Path, hyper: dict, data: Path, augment_blind: bool = False) -> str | None:
     """"same": the run is what the row asks for; "roadmap": the same model, only the roadmap's settings differ
-    (the roadmap is rebuilt from the run's encodings); None: train again."""
+    (the roadmap is rebuilt from the run's encodings); None: train again.  `augment_blind`: the model trains
+    on the same tuples whatever `augment` is, so a run that differs only there is the same run."""
     try:
         config = json.loads((run / "config.json").read_text())
     except (OSError, json.JSONDecodeError):
@@ -50,6 +56,8 @@ def reusable(run: Path, hyper: dict, data: Path) -> str | None:
     have.pop("device", None)
     if Path(config.get("data", "")).resolve() != (data / "train").resolve():
         return None
+    if augment_blind:
+        have["augment"] = hyper.get("augment")
     if have == hyper:
         return "same"
     model_keys = set(have) | set(hyper)
@@ -85,15 +93,17 @@ def main():
     p.add_argument("--augment", type=int, default=0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--queries", type=int, default=1000)
+    p.add_argument("--reuse-from", help="a plain table's OUT whose runs serve the models blind to --augment")
     args = p.parse_args()
     import torch
     torch.set_num_threads(1)
     from learning.dataset import load_pairs
     from learning.evaluate import evaluate_run
-    from learning.train import train_run
+    from learning.train import sees_augmented_tuples, train_run
     data, out = Path(args.data), Path(args.out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    task = load_pairs(data / "train").meta["task"]
+    train_pairs = load_pairs(data / "train")
+    task = train_pairs.meta["task"]
     rows, models = [], []
     for item in args.models.split(","):
         model, _, ep = item.partition(":")
@@ -101,26 +111,37 @@ def main():
         run = out / "runs" / model
         hyper = wanted(model, epochs, args.augment, args.seed, task)
         t0 = time.perf_counter()
+        blind = args.augment > 0 and not sees_augmented_tuples(
+            TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs).resolved(task),
+            train_pairs.pairs, len(train_pairs.paths))
+        plain = Path(args.reuse_from) / "runs" / model if args.reuse_from else None
         reuse = reusable(run, hyper, data)
+        if reuse is None and blind and plain is not None and reusable(plain, hyper, data, augment_blind=True) == "same":
+            print(f"{model}: never sees augmented tuples; reusing the plain table's {plain}", file=sys.stderr, flush=True)
+            run, reuse = plain, "plain"
         if reuse == "same":
             print(f"{model}: reusing {run}", file=sys.stderr, flush=True)
         elif reuse == "roadmap":
             print(f"{model}: reusing {run}, rebuilding its roadmap", file=sys.stderr, flush=True)
             rebuild_roadmap(run, hyper)
-        else:
+        elif reuse is None:
             cfg = TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs, device="cpu")
             train_run(str(data), cfg, str(run), force=True, progress=False)
         config = json.loads((run / "config.json").read_text())
         key = {"weights": config.get("weights_sha256"), "data": str(data.resolve()), "queries": args.queries,
                "seed": args.seed, "roadmap": config.get("roadmap")}
-        cache = out / "runs" / f"{model}_eval.json"
+        cache = run.parent / f"{model}_eval.json"
         cached = json.loads(cache.read_text()) if cache.exists() else {}
-        if cached.get("key") == key:
+        figure = run.parent / f"{model}_tsne.png"
+        if cached.get("key") == key and figure.exists():
             result = cached["result"]
         else:
             result = evaluate_run(str(run), str(data), args.queries, tsne=str(out / "runs" / f"{model}_tsne.png"),
                                   seed=args.seed)
-            cache.write_text(json.dumps({"key": key, "result": result}))
+            (out / "runs" / f"{model}_eval.json").write_text(json.dumps({"key": key, "result": result}))
+            figure = out / "runs" / f"{model}_tsne.png"
+        if figure.parent != out / "runs":                 # a plain table's run: its figure joins this one
+            shutil.copyfile(figure, out / "runs" / figure.name)
         result = {**result, "train_seconds": config.get("train_seconds"), "epochs": config["hyperparameters"]["epochs"]}
         rows.append(result)
         models.append(model)

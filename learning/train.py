@@ -62,6 +62,25 @@ def encode(model, images: np.ndarray, device=None, batch: int = 256) -> np.ndarr
     return np.concatenate(out).astype(np.float32)
 
 
+def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) -> bool:
+    """Whether `cfg.augment` changes what this model trains on.
+
+    Augmented tuples are dissimilar pairs, which only the action-pair models
+    use: CE-Siamese (similar pairs only), AE and beta-VAE (images) and PCA or
+    raw pixels train on exactly the same data with or without them, so one
+    run serves the plain and the augmented table (`benchmarks/family_table.py`).
+    """
+    from learning.dataset import training_tuples
+    if not cfg.augment:
+        return False
+    model = make_model(cfg, seeded=False)
+    if model.net is None:                                      # PCA, raw pixels: fit on the images
+        return False
+    plain = model.select_tuples(training_tuples(pairs, n_images, 0, reverse=True, seed=cfg.seed))
+    augmented = model.select_tuples(training_tuples(pairs, n_images, cfg.augment, reverse=True, seed=cfg.seed))
+    return not np.array_equal(plain, augmented)
+
+
 def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
     np.random.seed(seed % 2**32)

@@ -10,7 +10,7 @@ from learning.collect import CollectConfig, collect
 from learning.config import MODELS, TrainConfig
 from learning.dataset import BadDataset, load_images, load_pairs, training_tuples
 from learning.run import BadRun, load_run
-from learning.train import encode, fit, make_model, pick_device, train_run
+from learning.train import encode, fit, make_model, pick_device, sees_augmented_tuples, train_run
 
 SIZE = 32     # tiny images keep CI fast; the code path is the one 64/256 px take
 
@@ -70,6 +70,14 @@ def test_reversal_and_augmentation_counts():
         assert (aug[:, 2] == 0).all()                               # dissimilar
         assert sorted(aug[:, 0].tolist()) == sorted([1, 2, 3] * n)  # o_i of each similar pair
         assert ((aug[:, 1] >= 0) & (aug[:, 1] < 4)).all()
+
+
+def test_only_the_action_pair_models_see_augmented_tuples():
+    pairs = np.array([[0, 1, 0], [1, 1, 1], [1, 2, 0], [2, 3, 1], [3, 3, 1]])
+    for model in ("raw", "pca", "ce-siamese", "ae", "beta-vae", "pc-siamese", "pc-ae", "pc-vae"):
+        assert not sees_augmented_tuples(TrainConfig(model=model, augment=0).resolved("box_stacking"), pairs, 4)
+        sees = sees_augmented_tuples(TrainConfig(model=model, augment=1).resolved("box_stacking"), pairs, 4)
+        assert sees == model.startswith("pc-"), model
 
 
 def test_same_seed_same_model_and_states_never_read(data, tmp_path):
