@@ -20,23 +20,29 @@ from scenes.panda import cache_root
 SHAPES_VERSION = "3"
 
 
-def _revolved_obj(name: str, profile: list[tuple[float, float]]) -> Path:
+def _revolved_obj(name: str, profile: list[tuple[float, float]], sections: int = 48) -> Path:
     """Revolve a closed (radius, z) profile about z and cache it as an OBJ with normals."""
-    key = "_".join(f"{r:.4f}-{z:.4f}" for r, z in profile)
+    key = "_".join(f"{r:.4f}-{z:.4f}" for r, z in profile) + ("" if sections == 48 else f"_s{sections}")
     digest = hashlib.sha1(key.encode()).hexdigest()[:10]
     out = cache_root() / f"shapes-v{SHAPES_VERSION}" / f"{name}_{digest}.obj"
     if not out.exists():
         import trimesh
-        mesh = trimesh.creation.revolve(np.array(profile), sections=48)
+        mesh = trimesh.creation.revolve(np.array(profile), sections=sections)
         atomic_write(out, mesh.export(file_type="obj", include_normals=True).encode())
     return out
 
 
-def bowl_mesh(rim_radius: float, height: float) -> Path:
+# The bowl's collision hull is a coarser revolve than its look: every hull face
+# on the table is a contact polygon in the simulation (48 sections: 142 of
+# them), and a 16-gon lies within 0.7 mm of the circle.
+BOWL_COLLISION_SECTIONS = 16
+
+
+def bowl_mesh(rim_radius: float, height: float, sections: int = 48) -> Path:
     t = 0.005
     base = rim_radius * 0.45
     return _revolved_obj("bowl", [(0.0, 0.0), (base, 0.0), (rim_radius, height), (rim_radius - t, height),
-                                  (base - t, t), (0.0, t)])
+                                  (base - t, t), (0.0, t)], sections)
 
 
 @dataclass
@@ -85,8 +91,8 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
                 Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), dark),
                 Part(Cylinder(0.008, 0.012), at(h + 0.012), dark)]
     if spec.kind == "bowl":
-        path = str(bowl_mesh(*s))
-        return [Part(Mesh(path), at(0.0), c, collision=False), Part(Convex(path), at(0.0), None)]
+        hull = str(bowl_mesh(*s, sections=BOWL_COLLISION_SECTIONS))
+        return [Part(Mesh(str(bowl_mesh(*s))), at(0.0), c, collision=False), Part(Convex(hull), at(0.0), None)]
     if spec.kind == "person":
         r, h = s
         return [Part(Capsule(r, h - 2 * r - 0.25), at((h - 0.25) / 2), c),
