@@ -32,17 +32,38 @@ def _revolved_obj(name: str, profile: list[tuple[float, float]], sections: int =
     return out
 
 
-# The bowl's collision hull is a coarser revolve than its look: every hull face
-# on the table is a contact polygon in the simulation (48 sections: 142 of
-# them), and a 16-gon lies within 0.7 mm of the circle.
-BOWL_COLLISION_SECTIONS = 16
+# Round objects stand on a thin 8-sided foot (collision only; the body's own
+# collision starts FOOT_LIFT_M above the base).  In the simulation every
+# contact polygon on the support costs physics time, and a round body's fine
+# pressure mesh (1 cm: ~60 polygons standing on the table, 142 for the bowl's
+# 48-sided hull) is needed only where the fingers squeeze it; the foot stands
+# on ~20.  The foot's flats lie within 2.4 mm of the base circle.
+FOOT_HEIGHT_M = 0.003
+FOOT_LIFT_M = 0.002
+FOOT_SECTIONS = 8
 
 
-def bowl_mesh(rim_radius: float, height: float, sections: int = 48) -> Path:
+def foot_mesh(radius: float) -> Path:
+    return _revolved_obj("foot", [(0.0, 0.0), (radius, 0.0), (radius, FOOT_HEIGHT_M), (0.0, FOOT_HEIGHT_M)],
+                         FOOT_SECTIONS)
+
+
+def bowl_base_radius(rim_radius: float) -> float:
+    return rim_radius * 0.45
+
+
+def bowl_mesh(rim_radius: float, height: float) -> Path:
     t = 0.005
-    base = rim_radius * 0.45
+    base = bowl_base_radius(rim_radius)
     return _revolved_obj("bowl", [(0.0, 0.0), (base, 0.0), (rim_radius, height), (rim_radius - t, height),
-                                  (base - t, t), (0.0, t)], sections)
+                                  (base - t, t), (0.0, t)])
+
+
+def bowl_hull_mesh(rim_radius: float, height: float) -> Path:
+    """The bowl's convex hull from FOOT_LIFT_M up (it stands on its foot)."""
+    base = bowl_base_radius(rim_radius)
+    lifted = base + (rim_radius - base) * FOOT_LIFT_M / height
+    return _revolved_obj("bowl_hull", [(0.0, FOOT_LIFT_M), (lifted, FOOT_LIFT_M), (rim_radius, height), (0.0, height)])
 
 
 @dataclass
@@ -61,6 +82,13 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
     def at(z, x=0.0, y=0.0):
         return RigidTransform([x, y, z])
 
+    def standing(r, h, rgba):
+        """A cylinder of radius r, height h from the base: drawn whole, colliding from its foot up."""
+        body = h - FOOT_LIFT_M
+        return [Part(Cylinder(r, h), at(h / 2), rgba, collision=False),
+                Part(Cylinder(r, body), at(FOOT_LIFT_M + body / 2), None),
+                Part(Convex(str(foot_mesh(r))), at(0.0), None)]
+
     c = spec.color
     s = spec.size
     if spec.kind in ("box", "book"):
@@ -77,22 +105,21 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
                 Part(Cylinder(0.4 * r, 0.3 * h), at(0.85 * h), (0.9, 0.9, 0.9, 1.0))]
     if spec.kind == "mug":
         r, h = s
-        return [Part(Cylinder(r, h), at(h / 2), c),
-                Part(Box(0.012, 0.03, 0.6 * h), at(h / 2, x=r + 0.01), c)]
+        return [*standing(r, h, c), Part(Box(0.012, 0.03, 0.6 * h), at(h / 2, x=r + 0.01), c)]
     if spec.kind == "jar":
         r, h = s
-        return [Part(Cylinder(r, 0.88 * h), at(0.44 * h), c),
-                Part(Cylinder(r * 0.9, 0.12 * h), at(0.94 * h), (0.85, 0.75, 0.2, 1.0))]
+        return [*standing(r, 0.88 * h, c), Part(Cylinder(r * 0.9, 0.12 * h), at(0.94 * h), (0.85, 0.75, 0.2, 1.0))]
     if spec.kind == "pot":
         # A lidded pot with a knob: side handles would sit where the fingers pass.
         r, h = s
         dark = (0.1, 0.1, 0.1, 1.0)
-        return [Part(Cylinder(r, h), at(h / 2), c),
+        return [*standing(r, h, c),
                 Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), dark),
                 Part(Cylinder(0.008, 0.012), at(h + 0.012), dark)]
     if spec.kind == "bowl":
-        hull = str(bowl_mesh(*s, sections=BOWL_COLLISION_SECTIONS))
-        return [Part(Mesh(str(bowl_mesh(*s))), at(0.0), c, collision=False), Part(Convex(hull), at(0.0), None)]
+        return [Part(Mesh(str(bowl_mesh(*s))), at(0.0), c, collision=False),
+                Part(Convex(str(bowl_hull_mesh(*s))), at(0.0), None),
+                Part(Convex(str(foot_mesh(bowl_base_radius(s[0])))), at(0.0), None)]
     if spec.kind == "person":
         r, h = s
         return [Part(Capsule(r, h - 2 * r - 0.25), at((h - 0.25) / 2), c),

@@ -25,7 +25,7 @@ from scenes.rules import Action
 from tamp.grasps import RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, grasps_for
 from tamp.ik import solve_ik
 from tamp.motion import plan_path
-from tamp.scene import TCP_IN_HAND, ObjectPose, PlanningScene, cell_pose
+from tamp.scene import TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
 from tamp.timing import Trajectory, build_trajectory
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
@@ -191,7 +191,16 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         free_moves.append(("to_home", "retreat", None, "placed"))
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
-        result = plan_path(scene, q_start if a is None else q[a], scene.home if b is None else q[b])
+        qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
+        result = None
+        if seg == "transfer":                     # wider clearance where the ends allow it
+            scene.set_hand_padding(TRANSFER_PADDING_M)
+            try:
+                result = plan_path(scene, qa, qb)
+            finally:
+                scene.set_hand_padding()
+        if result is None or result.path is None:
+            result = plan_path(scene, qa, qb)
         if result.path is None:
             return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
         paths[seg] = (result.method, result.path)

@@ -18,6 +18,9 @@ from scenes.rules import get_task
 # table, so padding 0.01 + IK bound 0.01 makes every grasp infeasible).
 PADDING_M = 0.005           # checker padding between robot (and held object) and environment
 FINGER_PADDING_M = 0.002    # the open fingers pass 4-7 mm beside the object they will squeeze
+# The carried transfer (an RRT path, fast) keeps the hand and what it holds this far from the scenery where it
+# can: tracking lag and a degree of slip in the pads brought a held pot 5 mm closer than planned, onto a shelf.
+TRANSFER_PADDING_M = 0.012
 IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
 DENSE_STEP_RAD = 0.005      # the dense re-check of every finished path
@@ -113,6 +116,10 @@ class PlanningScene:
                     if part.collision:
                         self.checker.AddCollisionShapeToBody(group, self.hand, part.shape, X_HO @ part.X_BG)
             self._groups[group] = key
+
+    def set_hand_padding(self, padding_m: float = PADDING_M) -> None:
+        """Clearance the hand (and a held object) keeps from the environment in every check."""
+        self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(self.hand.index(), padding_m)
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
