@@ -82,3 +82,26 @@ def test_tasks_cli_json():
     assert r.returncode == 0
     rows = {t["name"]: t for t in json.loads(r.stdout)["tasks"]}
     assert rows["shelf_arrangement"]["transitions"] == 320 and rows["box_stacking"]["views"] == ["front", "left", "right"]
+
+
+def test_round_objects_stand_on_a_thin_foot_and_look_whole():
+    """Only the foot touches the support (cheap contact); the fingers squeeze the fine body; the look is one cylinder."""
+    from pydrake.geometry import Convex, Cylinder
+    from scenes.shapes import FOOT_HEIGHT_M, FOOT_LIFT_M, shape_parts
+    layout = get_layout("shelf_arrangement")
+    for spec in layout.objects:
+        parts = shape_parts(spec)
+        collision = [p for p in parts if p.collision]
+        feet = [p for p in collision if isinstance(p.shape, Convex) and p.X_BG.translation()[2] == 0.0
+                and "foot" in str(p.shape.source().path())]
+        assert len(feet) == 1, spec.name
+        rest = [p for p in collision if p not in feet]
+        assert rest, spec.name
+        for p in rest:            # every other collision part starts at or above the lift
+            if isinstance(p.shape, Cylinder):
+                assert p.X_BG.translation()[2] - p.shape.length() / 2 >= FOOT_LIFT_M - 1e-12
+        assert FOOT_LIFT_M < FOOT_HEIGHT_M       # body and foot overlap: no gap to catch on
+        if spec.kind != "bowl":
+            body = next(p for p in parts if p.rgba is not None)
+            assert not body.collision and isinstance(body.shape, Cylinder)
+            assert abs(body.X_BG.translation()[2] - body.shape.length() / 2) < 1e-12     # drawn from the base

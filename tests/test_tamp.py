@@ -8,9 +8,9 @@ import pytest
 
 from conftest import ROOT
 from scenes.rules import Action, BadState, get_task
-from tamp.execute import check_sequence, execute
+from tamp.execute import check_sequence, execute, planning_scene
 from tamp.lower import lower_action
-from tamp.scene import PlanningScene, poses_for_state
+from tamp.scene import PADDING_M, TRANSFER_PADDING_M, PlanningScene, poses_for_state
 from tamp.simulate import Faults
 from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
                          VELOCITY_SHARE, build_trajectory, path_profile)
@@ -68,6 +68,13 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     for name, method, path, model in moves:
         scene.set_objects(*models[model])
         assert scene.path_free_dense(path, step=0.002), f"{name} ({method}) collides in model {model}"
+    # The carried transfer keeps the wider clearance where its ends allow it (they do in these cases).
+    transfer = next(s for s in moves if s[0] == "transfer")
+    scene.set_objects(*models["held"])
+    scene.set_hand_padding(TRANSFER_PADDING_M)
+    assert scene.path_free_dense(transfer[2], step=0.002)
+    lowering = planning_scene(task)             # the scene execute() lowered in: its padding is back
+    assert lowering.checker.GetPaddingBetween(lowering.hand, lowering.plant.world_body()) == PADDING_M
     # The samples stay within the joint limits and the (scaled) velocity limits.
     traj = motion.trajectory
     assert np.all(traj.q >= scene.lower - 1e-9) and np.all(traj.q <= scene.upper + 1e-9)
