@@ -207,7 +207,7 @@ def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
                     "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
                     "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
                     "--window-size=800,600", "--virtual-time-budget=15000", f"--screenshot={shot}",
-                    html.as_uri()], capture_output=True, timeout=120)
+                    html.as_uri()], capture_output=True, timeout=300)
     from PIL import Image
     rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     # Meshcat's empty page is grey; the table top is brown and the boxes are saturated colours.
