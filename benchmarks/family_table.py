@@ -111,12 +111,13 @@ def main():
         run = out / "runs" / model
         hyper = wanted(model, epochs, args.augment, args.seed, task)
         t0 = time.perf_counter()
-        blind = args.augment > 0 and not sees_augmented_tuples(
-            TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs).resolved(task),
-            train_pairs.pairs, len(train_pairs.paths))
         plain = Path(args.reuse_from) / "runs" / model if args.reuse_from else None
         reuse = reusable(run, hyper, data)
-        if reuse is None and blind and plain is not None and reusable(plain, hyper, data, augment_blind=True) == "same":
+        if (reuse is None and plain is not None and args.augment > 0
+                and reusable(plain, hyper, data, augment_blind=True) == "same"
+                and not sees_augmented_tuples(
+                    TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs).resolved(task),
+                    train_pairs.pairs, len(train_pairs.paths))):
             print(f"{model}: never sees augmented tuples; reusing the plain table's {plain}", file=sys.stderr, flush=True)
             run, reuse = plain, "plain"
         if reuse == "same":

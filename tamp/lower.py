@@ -193,7 +193,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
         result = None
-        if seg == "transfer":                     # wider clearance where the ends allow it
+        if seg == "transfer":     # wider clearance when a path keeps it (ends in collision fail at once)
             scene.set_hand_padding(TRANSFER_PADDING_M)
             try:
                 result = plan_path(scene, qa, qb)

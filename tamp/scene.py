@@ -18,8 +18,9 @@ from scenes.rules import get_task
 # table, so padding 0.01 + IK bound 0.01 makes every grasp infeasible).
 PADDING_M = 0.005           # checker padding between robot (and held object) and environment
 FINGER_PADDING_M = 0.002    # the open fingers pass 4-7 mm beside the object they will squeeze
-# The carried transfer (an RRT path, fast) keeps the hand and what it holds this far from the scenery where it
-# can: tracking lag and a degree of slip in the pads brought a held pot 5 mm closer than planned, onto a shelf.
+# The carried transfer (an RRT path, fast) keeps the hand and what it holds this far from the scenery when a path
+# with it is found (else PADDING_M): tracking lag and a degree of slip in the pads brought a held pot 5 mm closer
+# than planned, onto a shelf.
 TRANSFER_PADDING_M = 0.012
 IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step

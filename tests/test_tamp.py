@@ -68,7 +68,7 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     for name, method, path, model in moves:
         scene.set_objects(*models[model])
         assert scene.path_free_dense(path, step=0.002), f"{name} ({method}) collides in model {model}"
-    # The carried transfer keeps the wider clearance where its ends allow it (they do in these cases).
+    # The carried transfer keeps the wider clearance when a path with it exists (it does in these cases).
     transfer = next(s for s in moves if s[0] == "transfer")
     scene.set_objects(*models["held"])
     scene.set_hand_padding(TRANSFER_PADDING_M)
