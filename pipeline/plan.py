@@ -256,6 +256,8 @@ def plan(start_path: str, goal_path: str, *, task: str | None = None, run: str |
     for obs, role in ((start, "start"), (goal, "goal")):
         if obs.rgb.shape[0] != DATASET_IMAGE_PX:
             notes.append(f"{role} image {obs.rgb.shape[0]}x{obs.rgb.shape[0]} resized to the model's {size}x{size} input")
+    timings["load_s"] = time.perf_counter() - t0         # mostly `import torch` in a fresh process (~1.8 s)
+    t0 = time.perf_counter()
     z = loaded.encode([start, goal])
     timings["encode_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()

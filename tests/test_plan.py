@@ -83,6 +83,8 @@ def test_plan_without_simulation_and_with_the_task_recognised(images, tmp_path, 
         state = get_task(BM).apply(state, Action(a["pick"], a["place"]))
     assert state == "000001111"
     assert doc["timings"]["roadmap_s"] < 1.0
+    # loading the run (and torch) is timed apart from encoding the two images
+    assert {"read_s", "load_s", "encode_s", "roadmap_s", "total_s"} <= doc["timings"].keys()
 
 
 @pytest.mark.parametrize("name,words", [
