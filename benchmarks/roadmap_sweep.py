@@ -8,8 +8,14 @@ For a trained run it prints
 Ground truth is read here for evaluation only.
 
     .venv/bin/python benchmarks/roadmap_sweep.py RUN DATA [--m 5,3,2] [--min-samples 0,1,2] [--selection eom,leaf]
+        [--worst N]
+
+`--worst N` lists the N holdout images farthest from their nearest node of the run's own roadmap, in units
+of that node's refusal radius (> 1: refused) and of its spread (the radius over the scale: the 95th percentile
+of its members' distances, at least the median node's), with their state, view and whether the node shows it.
 """
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -32,6 +38,22 @@ def nearest_ratio(points: np.ndarray, roadmap, metric: str) -> tuple[np.ndarray,
     return d[np.arange(len(k)), k] / roadmap.radius[k], k
 
 
+def print_worst(roadmap, z_hold, hold, hold_states, train_states, hold_dir: Path, n: int) -> None:
+    views = {}
+    with open(hold_dir / "pairs.jsonl") as f:
+        for line in f:
+            row = json.loads(line)
+            views[row["i"]], views[row["j"]] = row.get("view_i"), row.get("view_j")
+    truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
+    ratio, k = nearest_ratio(z_hold, roadmap, roadmap.metric)
+    print(f"holdout images farthest from their nearest node (run's roadmap, radius scale {roadmap.radius_scale}):")
+    for i in np.argsort(-ratio)[:n]:
+        path = hold.paths[i]
+        print(f"  {path}: {ratio[i]:.2f} radii ({ratio[i] * roadmap.radius_scale:.2f} x its spread) "
+              f"from node {k[i]}, state {hold_states[i]}, view {views.get(path)}, "
+              f"node shows it: {truth[k[i]] == hold_states[i]}")
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("run")
@@ -44,6 +66,7 @@ def main():
     p.add_argument("--radius-scale", default="", help="comma-separated refusal radius scales (default: the roadmap's)")
     p.add_argument("--foreign", help="a dataset folder of another task: its images should be refused")
     p.add_argument("--queries", type=int, default=1000)
+    p.add_argument("--worst", type=int, default=0, help="list the N holdout images farthest from their node")
     args = p.parse_args()
     run, data = Path(args.run), Path(args.data)
     model, config = load_run(run)
@@ -61,6 +84,8 @@ def main():
     acc = np.mean([hold_states[k] == train_states[n] for k, n in enumerate(nn)])
     print(f"{config['model']} ({metric}): holdout 1-NN state accuracy {acc:.3f} over {len(z_hold)} images, "
           f"{len(set(train_states))} train states, {len(set(hold_states))} holdout states")
+    if args.worst:
+        print_worst(Roadmap.load(run), z_hold, hold, hold_states, train_states, data / "holdout", args.worst)
     foreign = None
     if args.foreign:
         fdir = Path(args.foreign) / "holdout" if (Path(args.foreign) / "holdout").exists() else Path(args.foreign) / "train"
