@@ -46,6 +46,10 @@ def print_worst(roadmap, z_hold, hold, hold_states, train_states, hold_dir: Path
             views[row["i"]], views[row["j"]] = row.get("view_i"), row.get("view_j")
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
     ratio, k = nearest_ratio(z_hold, roadmap, roadmap.metric)
+    gaps = distances(roadmap.centers, roadmap.centers, roadmap.metric)
+    np.fill_diagonal(gaps, np.inf)
+    print(f"run's roadmap: median node radius {np.median(roadmap.radius / gaps.min(axis=1)):.3f} of the distance to "
+          f"the nearest other node; holdout distance in radii p99 {np.percentile(ratio, 99):.2f}, max {ratio.max():.2f}")
     print(f"holdout images farthest from their nearest node (run's roadmap, radius scale {roadmap.radius_scale}):")
     for i in np.argsort(-ratio)[:n]:
         path = hold.paths[i]
