@@ -10,6 +10,10 @@ Ground truth is read here for evaluation only.
     .venv/bin/python benchmarks/roadmap_sweep.py RUN DATA [--m 5,3,2] [--min-samples 0,1,2] [--selection eom,leaf]
         [--worst N]
 
+`--gap-fraction F,..` tries a refusal radius of at least F x the distance from a node to its nearest other
+node (F = 0.5: accept any image nearer its node than half-way to the next one), which does not shrink
+when longer training draws the training images together; not the roadmap's rule, a what-if.
+
 `--worst N` lists the N holdout images farthest from their nearest node of the run's own roadmap, in units
 of that node's refusal radius (> 1: refused) and of its spread (the radius over the scale: the 95th percentile
 of its members' distances, at least the median node's), with their state, view and whether the node shows it.
@@ -38,6 +42,13 @@ def nearest_ratio(points: np.ndarray, roadmap, metric: str) -> tuple[np.ndarray,
     return d[np.arange(len(k)), k] / roadmap.radius[k], k
 
 
+def nearest_gap(roadmap) -> np.ndarray:
+    """Each node's distance to its nearest other node."""
+    gaps = distances(roadmap.centers, roadmap.centers, roadmap.metric)
+    np.fill_diagonal(gaps, np.inf)
+    return gaps.min(axis=1)
+
+
 def print_worst(roadmap, z_hold, hold, hold_states, train_states, hold_dir: Path, n: int) -> None:
     views = {}
     with open(hold_dir / "pairs.jsonl") as f:
@@ -46,9 +57,7 @@ def print_worst(roadmap, z_hold, hold, hold_states, train_states, hold_dir: Path
             views[row["i"]], views[row["j"]] = row.get("view_i"), row.get("view_j")
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
     ratio, k = nearest_ratio(z_hold, roadmap, roadmap.metric)
-    gaps = distances(roadmap.centers, roadmap.centers, roadmap.metric)
-    np.fill_diagonal(gaps, np.inf)
-    print(f"run's roadmap: median node radius {np.median(roadmap.radius / gaps.min(axis=1)):.3f} of the distance to "
+    print(f"run's roadmap: median node radius {np.median(roadmap.radius / nearest_gap(roadmap)):.3f} of the distance to "
           f"the nearest other node; holdout distance in radii p99 {np.percentile(ratio, 99):.2f}, max {ratio.max():.2f}")
     print(f"holdout images farthest from their nearest node (run's roadmap, radius scale {roadmap.radius_scale}):")
     for i in np.argsort(-ratio)[:n]:
@@ -70,6 +79,7 @@ def main():
     p.add_argument("--radius-scale", default="", help="comma-separated refusal radius scales (default: the roadmap's)")
     p.add_argument("--foreign", help="a dataset folder of another task: its images should be refused")
     p.add_argument("--queries", type=int, default=1000)
+    p.add_argument("--gap-fraction", default="", help="comma-separated F: radius at least F x the nearest node gap")
     p.add_argument("--worst", type=int, default=0, help="list the N holdout images farthest from their node")
     args = p.parse_args()
     run, data = Path(args.run), Path(args.data)
@@ -122,6 +132,16 @@ def main():
                     line += (f"; foreign images: min {fratio.min():.2f}, p5 {np.percentile(fratio, 5):.2f}, "
                              f"median {np.median(fratio):.2f} (refused at scale 1: {np.mean(fratio > 1):.3f})")
                 print(line, flush=True)
+                for fraction in [float(x) for x in args.gap_fraction.split(",") if x]:
+                    rg = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
+                                     min_support=sup, deterministic=det)
+                    rg.radius = np.maximum(rg.radius, fraction * nearest_gap(rg))
+                    ps = planning_scores(rg, truth, z_hold, hold_states, task, args.queries, 0)
+                    text = (f"      radius >= {fraction} x nearest node gap: % any {ps['pct_any']:.1f}, refused "
+                            f"{ps['pct_refused']:.1f} %, holdout images refused {np.mean(nearest_ratio(z_hold, rg, metric)[0] > 1):.3f}")
+                    if foreign is not None:
+                        text += f", foreign images refused {np.mean(nearest_ratio(foreign, rg, metric)[0] > 1):.3f}"
+                    print(text, flush=True)
                 for scale in [float(x) for x in args.radius_scale.split(",") if x]:
                     rs = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
                                      min_support=sup, deterministic=det, radius_scale=scale)
