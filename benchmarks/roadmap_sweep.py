@@ -19,6 +19,7 @@ of that node's refusal radius (> 1: refused) and of its spread (the radius over 
 of its members' distances, at least the median node's), with their state, view and whether the node shows it.
 """
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -133,9 +134,7 @@ def main():
                              f"median {np.median(fratio):.2f} (refused at scale 1: {np.mean(fratio > 1):.3f})")
                 print(line, flush=True)
                 for fraction in [float(x) for x in args.gap_fraction.split(",") if x]:
-                    rg = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
-                                     min_support=sup, deterministic=det)
-                    rg.radius = np.maximum(rg.radius, fraction * nearest_gap(rg))
+                    rg = dataclasses.replace(rm, radius=np.maximum(rm.radius, fraction * nearest_gap(rm)))
                     ps = planning_scores(rg, truth, z_hold, hold_states, task, args.queries, 0)
                     text = (f"      radius >= {fraction} x nearest node gap: % any {ps['pct_any']:.1f}, refused "
                             f"{ps['pct_refused']:.1f} %, holdout images refused {np.mean(nearest_ratio(z_hold, rg, metric)[0] > 1):.3f}")
