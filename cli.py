@@ -1,6 +1,7 @@
 """Command line: `python cli.py COMMAND --help`.  Thin: parse, call one function, print.
 
-Exit codes: 0 success, 2 bad input (one line on stderr), 1 internal failure.
+Exit codes (`core.errors.EXIT_CODES`): 0 success, 1 internal error, 2 bad input or a refusal (one line on
+stderr), 3 a plan or execution that ran and failed its verdict.
 """
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import sys
 from pathlib import Path
 
 
-class BadInput(Exception):
-    pass
+from core import defaults
+from core.errors import BadInput, exit_code, verdict_exit_code
 
 
 def _fail(message: str) -> None:
@@ -66,12 +67,11 @@ def cmd_render(args) -> None:
 
 
 def cmd_collect(args) -> None:
-    from learning.collect import DEFAULT_HOLDOUT, CollectConfig, collect
+    from learning.collect import CollectConfig, collect
     from scenes.rules import get_task
     get_task(args.task)
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
-                           different_views=args.different_views, pairs=args.pairs,
-                           holdout=DEFAULT_HOLDOUT[args.task] if args.holdout is None else args.holdout,
+                           different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
                            distractors=args.distractors, seed=args.seed, size=args.size)
     if args.workers < 1:
         _fail("--workers must be at least 1")
@@ -103,9 +103,9 @@ def cmd_train(args) -> None:
                                                        "gamma", "d_m", "tau", "warmup", "stages", "channels",
                                                        "base_channels", "min_cluster_size") if getattr(args, k) is not None},
                       latent_relu=args.latent_relu)
+    if Path(args.out).exists() and not args.force:
+        _fail(f"--out {args.out} exists; pass --force to replace it")
     summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
-    from learning.nodes import describe_nodes
-    describe_nodes(args.out, args.data)     # what plan needs without the dataset: believed states, thumbnails
     rm = summary["roadmap"]
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
                          f"on {summary['training']} tuples ({summary['augmented']} augmented); roadmap: {rm['nodes']} "
@@ -127,7 +127,7 @@ def cmd_evaluate(args) -> None:
 
 def cmd_benchmark(args) -> None:
     from learning.benchmark import run_benchmark
-    from learning.collect import DEFAULT_HOLDOUT, CollectConfig, collect
+    from learning.collect import CollectConfig, collect
     from learning.config import TABLE_ROWS
     from scenes.rules import get_task
     get_task(args.task)
@@ -139,8 +139,7 @@ def cmd_benchmark(args) -> None:
         _fail("--augment must be 0 or more, --workers and --queries at least 1")
     out = Path(args.out)
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
-                           different_views=args.different_views, pairs=args.pairs,
-                           holdout=DEFAULT_HOLDOUT[args.task] if args.holdout is None else args.holdout,
+                           different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
                            distractors=args.distractors, seed=args.seed)
     data = out / "data"
     collect(config, data, workers=args.workers, resume=data.exists(), progress=True)   # reuses a complete dataset
@@ -185,6 +184,7 @@ def cmd_execute(args) -> None:
                  f"real-time factor {sim['real_time_factor']}")
     lines.append(f"trajectory: {result.trajectory_file} (+ .csv); replay: {result.html_file or result.html_note or 'off'}")
     _emit(args, d, "\n".join(lines))
+    return verdict_exit_code(result.success)
 
 
 def _plan_summary(doc: dict) -> str:
@@ -216,9 +216,25 @@ def _plan_summary(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def _loop_options(args) -> dict:
-    return {"closed_loop": args.closed_loop, "perturb": args.perturb, "perturb_max": args.perturb_max,
-            "slip": args.slip, "max_replans": args.max_replans, "save_repairs": args.save_repairs}
+def _plan_options(args, **where):
+    """PlanOptions from the loop flags, checked here so that a message can name the flag."""
+    from pipeline.plan import PlanOptions
+    from tamp.episode import Disturbances
+    for flag, value in (("--perturb", args.perturb), ("--slip", args.slip)):
+        if not 0.0 <= value <= 1.0:
+            _fail(f"{flag} must be a probability in [0, 1], not {value}")
+    if args.closed_loop and getattr(args, "no_sim", False):
+        _fail("--closed-loop needs the simulation: it cannot be combined with --no-sim")
+    if args.perturb_max < 0 or args.max_replans < 0:
+        _fail("--perturb-max and --max-replans must be 0 or more")
+    return PlanOptions(closed_loop=args.closed_loop, max_replans=args.max_replans, save_repairs=args.save_repairs,
+                       disturbances=Disturbances(args.perturb, args.perturb_max, args.slip),
+                       html=not args.no_html, **where)
+
+
+def _plan_exit(doc: dict) -> int:
+    """3 when the plan was simulated and its verdict failed."""
+    return verdict_exit_code(doc["verdict"] != "failed")
 
 
 def _add_loop_flags(s) -> None:
@@ -226,11 +242,13 @@ def _add_loop_flags(s) -> None:
                    help="re-observe after every action and replan when the world is not what the plan expected")
     s.add_argument("--perturb", type=float, default=0.0,
                    help="fault injection: after each action, with this probability someone moves an object")
-    s.add_argument("--perturb-max", type=int, default=1, help="at most this many perturbations an episode")
+    s.add_argument("--perturb-max", type=int, default=defaults.PERTURB_MAX,
+                   help=f"at most this many perturbations an episode ({defaults.PERTURB_MAX})")
     s.add_argument("--slip", type=float, default=0.0, help="fault injection: probability that a grasp loses its object")
-    s.add_argument("--max-replans", type=int, default=5)
+    s.add_argument("--max-replans", type=int, default=defaults.MAX_REPLANS, help=f"({defaults.MAX_REPLANS})")
     s.add_argument("--save-repairs", action="store_true",
-                   help="save the edges that failed (with counts) to the run's repairs.json; later plans avoid them")
+                   help="save the edges that failed (with counts) beside the run, in RUN.repairs.json; later plans "
+                        "avoid them")
 
 
 def cmd_plan(args) -> None:
@@ -240,21 +258,29 @@ def cmd_plan(args) -> None:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         _fail(f"--out {out} exists and is not a folder")
-    doc = plan(args.start, args.goal, task=args.task, run=args.run, out=out, sim=not args.no_sim,
-               html=not args.no_html, seed=args.seed, **_loop_options(args))
+    options = _plan_options(args, task=args.task, run=args.run, out=out, sim=not args.no_sim, seed=args.seed)
+    doc = plan(args.start, args.goal, options).as_dict()
     _emit(args, doc, _plan_summary(doc))
+    return _plan_exit(doc)
 
 
 def cmd_demo(args) -> None:
     from pipeline.demo import demo
     from scenes.rules import get_task
     get_task(args.task)
-    doc = demo(args.task, args.seed, args.out, html=not args.no_html, **_loop_options(args))
+    doc = demo(args.task, args.seed, _plan_options(args, out=args.out))
     _emit(args, doc, f"demo: rendered {doc['demo']['start_png']} (state {doc['demo']['true_start']}) and "
                      f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc))
+    return _plan_exit(doc)
 
 
 # -- parser -------------------------------------------------------------------------
+def _training_help(name: str) -> str:
+    ours, paper, what = defaults.TRAINING[name]
+    return f"{what}: {ours}" + ("" if paper is None or paper == ours else f" (paper: {paper})")
+
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a usage error is one line and exit 2 like every other bad input."""
 
@@ -277,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--view", help="camera (default: the task's first view)")
     s.add_argument("--seed", type=int, default=0, help="draws every task-irrelevant factor")
     s.add_argument("--distractors", type=int, default=0, help="shelf distractors that may appear (0-5)")
-    s.add_argument("--size", type=int, default=256, help="image side in pixels")
+    s.add_argument("--size", type=int, default=defaults.IMAGE_PX, help=f"image side in pixels ({defaults.IMAGE_PX})")
     s.add_argument("--out", required=True, help="FILE.png")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_render)
@@ -286,13 +312,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", required=True)
     s.add_argument("--views", required=True, help="comma-separated views; each observation takes one at random")
     s.add_argument("--different-views", action="store_true", help="the two images of a tuple differ in view")
-    s.add_argument("--pairs", type=int, default=2500, help="training tuples (paper: 2500)")
+    s.add_argument("--pairs", type=int, default=defaults.PAIRS, help=f"training tuples ({defaults.PAIRS}, as the paper)")
     s.add_argument("--holdout", type=int, default=None,
-                   help="holdout tuples (default as the paper: 334 box manipulation, 2500 shelf, 500 stacking)")
+                   help="holdout tuples (default as the paper: " + ", ".join(f"{n} {t}" for t, n in defaults.HOLDOUT.items()) + ")")
     s.add_argument("--distractors", type=int, default=0)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--size", type=int, default=256)
-    s.add_argument("--workers", type=int, default=2, help="rendering processes, each with its own Drake world")
+    s.add_argument("--size", type=int, default=defaults.IMAGE_PX)
+    s.add_argument("--workers", type=int, default=defaults.COLLECT_WORKERS, help="rendering processes, each with its own Drake world")
     s.add_argument("--resume", action="store_true", help="continue a stopped collection in --out")
     s.add_argument("--out", required=True, help="dataset folder (DIR/train, DIR/holdout)")
     s.add_argument("--json", action="store_true")
@@ -302,26 +328,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--data", required=True, help="dataset folder (DIR or DIR/train)")
     s.add_argument("--model", required=True, help="pca, ae, beta-vae, pc-ae, pc-vae, pc-siamese or ce-siamese")
     s.add_argument("--augment", type=int, default=0, help="n random dissimilar tuples per similar pair (paper: 1)")
-    s.add_argument("--epochs", type=int, help="default 30 for the AE family (paper 500), 40 Siamese (paper 100)")
+    s.add_argument("--epochs", type=int, help=f"{_training_help('epochs_autoencoder')}; {_training_help('epochs_siamese')}")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     s.add_argument("--out", required=True, help="run folder to write")
     s.add_argument("--force", action="store_true", help="replace an existing run folder")
-    g = s.add_argument_group("hyperparameters (defaults and the paper's values: README, Learning)")
-    g.add_argument("--latent-dim", type=int, help="12")
-    g.add_argument("--image-size", type=int, help="input side in px: 64 (paper 256)")
-    g.add_argument("--batch-size", type=int, help="64")
-    g.add_argument("--lr", type=float, help="Adam learning rate, 1e-3")
-    g.add_argument("--beta", type=float, help="final beta of the VAEs, 2")
-    g.add_argument("--alpha", type=float, help="final PC weight of PC-AE, 100")
-    g.add_argument("--gamma", type=float, help="final PC weight of PC-VAE, 2500")
-    g.add_argument("--d-m", type=float, help="PC margin: PC-Siamese 0.5; PC-AE/PC-VAE measured from the plain model")
-    g.add_argument("--tau", type=float, help="NT-Xent temperature, 0.1")
-    g.add_argument("--warmup", type=float, help="share of epochs over which beta/alpha/gamma ramp from 0, 0.3")
-    g.add_argument("--stages", type=int, help="ResNet stages: 4 box tasks, 6 shelf")
-    g.add_argument("--base-channels", type=int, help="ResNet first-stage channels, 8")
-    g.add_argument("--channels", type=int, help="Siamese conv channels, 16")
-    g.add_argument("--min-cluster-size", type=int, help="HDBSCAN m of the roadmap, 5 (paper: 5 sim, 2 real)")
+    g = s.add_argument_group("hyperparameters (defaults and the paper's values: core/defaults.py)")
+    for flag, name, kind in (("--latent-dim", "latent_dim", int), ("--image-size", "image_size", int),
+                             ("--batch-size", "batch_size", int), ("--lr", "lr", float), ("--beta", "beta", float),
+                             ("--alpha", "alpha", float), ("--gamma", "gamma", float), ("--d-m", "d_m_siamese", float),
+                             ("--tau", "tau", float), ("--warmup", "warmup", float), ("--stages", "stages_box", int),
+                             ("--base-channels", "base_channels", int), ("--channels", "channels", int),
+                             ("--min-cluster-size", "min_cluster_size", int)):
+        g.add_argument(flag, type=kind, help=_training_help(name))
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_train)
@@ -329,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("evaluate", help="the paper's clustering and planning metrics of a run on a holdout set")
     s.add_argument("--run", required=True)
     s.add_argument("--data", required=True, help="dataset folder (its holdout/ is used) or a holdout split")
-    s.add_argument("--queries", type=int, default=1000, help="random start/goal holdout pairs (paper: 1000)")
+    s.add_argument("--queries", type=int, default=defaults.QUERIES, help=f"random start/goal holdout pairs ({defaults.QUERIES}, as the paper)")
     s.add_argument("--tsne", help="FILE.png: 2-D t-SNE of the training encodings, coloured by true state")
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--json", action="store_true")
@@ -342,12 +361,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--distractors", type=int, default=0)
     s.add_argument("--models", help="comma-separated (default: raw and all seven)")
     s.add_argument("--augment", type=int, default=0)
-    s.add_argument("--pairs", type=int, default=2500)
+    s.add_argument("--pairs", type=int, default=defaults.PAIRS)
     s.add_argument("--holdout", type=int, default=None)
     s.add_argument("--epochs", type=int, default=None, help="override every model's epochs (default: each model's)")
-    s.add_argument("--queries", type=int, default=1000)
+    s.add_argument("--queries", type=int, default=defaults.QUERIES)
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--workers", type=int, default=2, help="parallel jobs without Ray, and collection workers")
+    s.add_argument("--workers", type=int, default=defaults.BENCHMARK_WORKERS, help="parallel jobs without Ray, and collection workers")
     s.add_argument("--ray-address", help="an existing Ray cluster (needs pip install '.[cluster]')")
     s.add_argument("--out", default="benchmark_out")
     s.add_argument("--json", action="store_true")
@@ -393,31 +412,24 @@ def _interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    from learning.collect import BadInput as CollectBadInput
-    from learning.dataset import BadDataset
-    from learning.run import BadRun
-    from pipeline.observation import BadImage
-    from pipeline.plan import PlanRefused
-    from scenes.rules import BadState
     args = build_parser().parse_args(argv)
     import logging
     import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
     logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     try:
-        args.func(args)
-    except (BadInput, CollectBadInput, BadState, BadDataset, BadRun, BadImage, PlanRefused) as e:
+        return args.func(args) or exit_code(None)
+    except BadInput as e:           # bad input or a refusal, from any layer
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
+        return exit_code(e)
+    except KeyboardInterrupt as e:
         print("interrupted", file=sys.stderr)
-        return 130
+        return exit_code(e)
     except Exception as e:  # an internal failure: one line, the traceback on request
         if os.environ.get("VTP_DEBUG"):
             raise
         print(f"internal error: {type(e).__name__}: {e} (set VTP_DEBUG=1 for the traceback)", file=sys.stderr)
-        return 1
-    return 0
+        return exit_code(e)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from benchmarks.plan_success import render             # noqa: E402
 from pipeline.plan import PlanRefused, plan            # noqa: E402
 from scenes.observe import Renderer                    # noqa: E402
 from scenes.rules import TASKS, get_task               # noqa: E402
+from tamp.episode import Disturbances                  # noqa: E402
 
 
 def main() -> int:
@@ -58,9 +59,10 @@ def main() -> int:
                 try:
                     for mode in ("open", "closed"):
                         t = time.perf_counter()
+                        faults = Disturbances(args.perturb, args.perturb_max, args.slip)
                         docs[mode] = plan(str(s_png), str(g_png), task=task, out=tmp / mode, html=False,
-                                          seed=args.seed + k, closed_loop=mode == "closed", perturb=args.perturb,
-                                          perturb_max=args.perturb_max, slip=args.slip, log=lambda _: None)
+                                          seed=args.seed + k, closed_loop=mode == "closed", disturbances=faults,
+                                          log=lambda _: None).as_dict()
                         walls[mode] = time.perf_counter() - t
                 except PlanRefused:
                     refused += 1

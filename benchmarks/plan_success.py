@@ -102,7 +102,7 @@ def main() -> int:
                 t = time.perf_counter()
                 try:
                     doc = plan(str(s_png), str(g_png), task=task, out=tmp / "out", sim=simulate, html=False,
-                               log=quiet)
+                               log=quiet).as_dict()
                 except PlanRefused as e:
                     refused += 1
                     failures.append(f"refused {states[a]} -> {states[b]}: {e}")

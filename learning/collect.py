@@ -22,20 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+from core import defaults
+from core.errors import BadInput
+from core.defaults import HOLDOUT_SEED_OFFSET, P_ACTION
 from scenes.files import atomic_write_json
-from scenes.observe import DEFAULT_SIZE, FACTORS_OF_VARIATION
+from scenes.observe import FACTORS_OF_VARIATION
 from scenes.rules import get_task
 
 DATASET_VERSION = 1
-P_ACTION = 0.52              # the paper: 2500 tuples with ~1300 action pairs
-HOLDOUT_SEED_OFFSET = 1_000_003
 SPLITS = ("train", "holdout")
-DEFAULT_PAIRS = 2500
-DEFAULT_HOLDOUT = {"box_manipulation": 334, "box_stacking": 500, "shelf_arrangement": 2500}
-
-
-class BadInput(ValueError):
-    """Something the user asked for that cannot be done (one clear line)."""
 
 
 @dataclass(frozen=True)
@@ -43,11 +38,15 @@ class CollectConfig:
     task: str
     views: tuple[str, ...]
     different_views: bool = False
-    pairs: int = DEFAULT_PAIRS
-    holdout: int = 334
+    pairs: int = defaults.PAIRS
+    holdout: int | None = None     # None: the task's default (core.defaults.HOLDOUT)
     distractors: int = 0
     seed: int = 0
-    size: int = DEFAULT_SIZE
+    size: int = defaults.IMAGE_PX
+
+    def __post_init__(self):
+        if self.holdout is None:
+            object.__setattr__(self, "holdout", defaults.HOLDOUT.get(self.task, 0))
 
     def identity(self, split: str) -> dict:
         """What must match for `--resume` to continue a split."""
@@ -78,22 +77,22 @@ def split_seed(seed: int, split: str) -> int:
 def validate(config: CollectConfig) -> None:
     rules = get_task(config.task)
     if not config.views:
-        raise BadInput("--views needs at least one view")
+        raise BadInput("a dataset needs at least one view")
     for view in config.views:
         if view not in rules.views:
             raise BadInput(f"unknown view {view!r} for task {config.task}; views: {', '.join(rules.views)}")
     if len(set(config.views)) != len(config.views):
-        raise BadInput("--views lists a view twice")
+        raise BadInput("the views list one view twice")
     if config.different_views and len(config.views) < 2:
-        raise BadInput("--different-views needs at least two --views")
+        raise BadInput("different views within a tuple need at least two views")
     if config.pairs < 1 or config.holdout < 0:
-        raise BadInput("--pairs must be at least 1 and --holdout at least 0")
+        raise BadInput("a dataset needs at least 1 training tuple and 0 or more holdout tuples")
     if config.distractors < 0:
-        raise BadInput("--distractors must be 0 or more")
+        raise BadInput("the number of distractors must be 0 or more")
     if config.distractors and config.task != "shelf_arrangement":
-        raise BadInput("--distractors applies to shelf_arrangement only")
+        raise BadInput("distractors apply to shelf_arrangement only")
     if not 32 <= config.size <= 1024:
-        raise BadInput("--size must be between 32 and 1024 pixels")
+        raise BadInput("the image size must be between 32 and 1024 pixels")
 
 
 def plan_episode(config: CollectConfig, n_tuples: int, seed: int) -> tuple[list[Observation], list[dict]]:
@@ -181,22 +180,22 @@ def _complete_lines(pairs_path: Path) -> list[dict]:
 def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
     """Refuse an output folder we would clobber or cannot write, before writing anything."""
     if out.exists() and not out.is_dir():
-        raise BadInput(f"--out {out} exists and is not a folder")
+        raise BadInput(f"output {out} exists and is not a folder")
     for split in SPLITS:
         meta = read_meta(out / split)
         if meta is None:
             continue
         if not resume:
             raise BadInput(f"{out / split} already holds a dataset ({meta.get('task')}, seed {meta.get('seed')}); "
-                           "pass --resume to continue it or choose another --out")
+                           "resume it or choose another output folder")
         mine = config.identity(split)
         theirs = meta.get("identity", {})
         diff = [k for k in mine if theirs.get(k) != mine[k]]
         if diff:
             raise BadInput(f"{out / split} holds a different dataset ({', '.join(f'{k}: {theirs.get(k)!r} vs {mine[k]!r}' for k in diff)}); "
-                           "choose another --out")
+                           "choose another output folder")
     if out.exists() and not resume and any(p.name != ".collect.lock" for p in out.iterdir()):
-        raise BadInput(f"--out {out} exists and is not empty; choose another folder")
+        raise BadInput(f"output folder {out} exists and is not empty; choose another")
     probe_dir = out
     while not probe_dir.exists():
         probe_dir = probe_dir.parent
@@ -269,7 +268,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
             pairs_path = split_dir / "pairs.jsonl"
             done = _complete_lines(pairs_path)
             if done != tuples[:len(done)]:
-                raise BadInput(f"{pairs_path} does not match the dataset these flags describe; choose another --out")
+                raise BadInput(f"{pairs_path} does not match the dataset this configuration describes; choose another output folder")
             atomic_write_json(split_dir / "meta.json", _meta(config, split, tuples[:len(done)], False))
             todo = obs[len(done):]    # image len(done) closes the first missing tuple
             jobs = [(o, str(split_dir), config.task, config.distractors, config.size) for o in todo]

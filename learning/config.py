@@ -1,82 +1,65 @@
-"""Every hyperparameter of every model, with the paper's value beside our default.
+"""The training configuration of a run: every hyperparameter, its default read from `core.defaults`.
 
-Where the paper's value is far too slow on a 2-core CPU we choose a faster
-default and say so (README, "Learning"): the paper's value stays one flag away.
+`core.defaults.TRAINING` holds each default with the paper's value beside it;
+where the paper's value is far too slow on a 2-core CPU ours is faster and
+the paper's stays one flag away.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields
 
+from core.defaults import TRAINING, training
+
 MODELS = ("pca", "ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese")
 TABLE_ROWS = ("raw",) + MODELS          # "raw": the paper's "-" row, raw observations without a model
 AUTOENCODERS = ("ae", "beta-vae", "pc-ae", "pc-vae")
 SIAMESE = ("pc-siamese", "ce-siamese")
-
-# name: (our default, the paper's value, what it is)
-PAPER = {
-    "latent_dim": (12, 12, "latent dimension, all models"),
-    "image_size": (64, 256, "input side in px (images are resized with area averaging)"),
-    "epochs_autoencoder": (30, 500, "epochs of AE, beta-VAE, PC-AE, PC-VAE"),
-    "base_channels": (8, None, "channels of the ResNet's first stage, doubling per stage (not stated in the paper)"),
-    "epochs_siamese": (40, 100, "epochs of PC-Siamese and CE-Siamese"),
-    "batch_size": (64, 64, "tuples a batch (AE/VAE in the paper; ours for all)"),
-    "beta": (2.0, 2.0, "final beta of beta-VAE and PC-VAE (the appendix also says 1.5)"),
-    "alpha": (100.0, 100.0, "final weight of the PC loss in PC-AE"),
-    "gamma": (2500.0, 2500.0, "final weight of the PC loss in PC-VAE"),
-    "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance"),
-    "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
-    "min_edge_support": (1, 1, "action pairs a roadmap edge needs; 2 removed BM_st's shortcut edges as well as "
-                                "deterministic_actions at 10000-20000 tuples but cut most edges at 2500"),
-    "deterministic_actions": (True, False, "of a node's edges with the same recorded action keep only the best "
-                                           "supported (BM_st, 20000 tuples: c_e 0.97 -> 1.00, % any 81 -> 99.5)"),
-    "radius_scale": (2.5, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
-                            "centre (2.0 refused 1 % of BS_f's own holdout images)"),
-    "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
-}
+PAPER = TRAINING                        # name: (our default, the paper's value, what it is)
 
 
 @dataclass
 class TrainConfig:
     model: str
-    latent_dim: int = 12
-    image_size: int = 64
-    epochs: int | None = None          # None: the model's default (see PAPER)
-    batch_size: int = 64
-    lr: float = 1e-3
+    latent_dim: int = training("latent_dim")
+    image_size: int = training("image_size")
+    epochs: int | None = None          # None: the model's default (epochs_siamese / epochs_autoencoder)
+    batch_size: int = training("batch_size")
+    lr: float = training("lr")
     seed: int = 0
     augment: int = 0
     device: str = "auto"
     # AE / VAE family
-    stages: int | None = None          # None: 4 for the box tasks, 6 for the shelf (the paper's larger ResNet)
-    base_channels: int = 8
-    beta: float = 2.0
-    alpha: float = 100.0
-    gamma: float = 2500.0
-    warmup: float = 0.3                # share of epochs over which beta, alpha, gamma ramp up from 0
-    d_m: float | None = None           # None: auto (PC-AE/PC-VAE: measured; PC-Siamese: 0.5)
+    stages: int | None = None          # None: stages_box for the box tasks, stages_shelf for the shelf
+    base_channels: int = training("base_channels")
+    beta: float = training("beta")
+    alpha: float = training("alpha")
+    gamma: float = training("gamma")
+    warmup: float = training("warmup")
+    d_m: float | None = None           # None: auto (PC-AE/PC-VAE: measured; PC-Siamese: d_m_siamese)
     # Siamese family
-    channels: int = 16
+    channels: int = training("channels")
     pool: int | None = None            # Siamese final max-pool; None: 7 x image_size / 256 (the paper's 7 at 256 px)
-    tau: float = 0.1
-    latent_relu: bool = False          # the paper's FC(x4, 12, relu): --latent-relu (see PAPER)
-    min_cluster_size: int = 5          # HDBSCAN m of the roadmap (paper: 5 in simulation, 2 real data)
+    tau: float = training("tau")
+    latent_relu: bool = training("latent_relu")
+    # the roadmap
+    min_cluster_size: int = training("min_cluster_size")
     min_samples: int | None = None     # HDBSCAN min_samples; None: = min_cluster_size (HDBSCAN's default)
     cluster_selection: str = "eom"     # HDBSCAN cluster_selection_method, "eom" or "leaf"
-    min_edge_support: int = 1          # action pairs a roadmap edge needs (the paper's 1; see PAPER)
-    deterministic_actions: bool = True  # of a node's edges with the same recorded action keep the best supported
-    radius_scale: float = 2.5          # refusal radius of a node: this x the 95th percentile of its members' distances
+    min_edge_support: int = training("min_edge_support")
+    deterministic_actions: bool = training("deterministic_actions")
+    radius_scale: float = training("radius_scale")
     extra: dict = field(default_factory=dict)
 
     def resolved(self, task: str) -> "TrainConfig":
         """Fill the per-model and per-task defaults, so config.json says exactly what ran."""
         c = TrainConfig(**asdict(self))
         if c.epochs is None:
-            c.epochs = PAPER["epochs_siamese"][0] if c.model in SIAMESE else (
-                1 if c.model in ("pca", "raw") else PAPER["epochs_autoencoder"][0])
+            c.epochs = training("epochs_siamese") if c.model in SIAMESE else (
+                1 if c.model in ("pca", "raw") else training("epochs_autoencoder"))
         if c.stages is None:
-            c.stages = 6 if task == "shelf_arrangement" else 4
+            c.stages = training("stages_shelf") if task == "shelf_arrangement" else training("stages_box")
         if c.d_m is None and c.model == "pc-siamese":
-            c.d_m = PAPER["d_m_siamese"][0]
+            c.d_m = training("d_m_siamese")
         return c
 
     def to_dict(self) -> dict:

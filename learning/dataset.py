@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import BadInput
 
-class BadDataset(ValueError):
+
+class BadDataset(BadInput):
     """A folder that is not (or not a complete) dataset; the message says why."""
 
 

@@ -32,7 +32,7 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
     scores.update({"nodes": roadmap.n_nodes, "edges": roadmap.n_edges,
                    "c_e": edge_correctness(roadmap, truth, task)})
-    from learning.train import encode
+    from learning.models.encode import encode
     z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
     hold_states_by_path = load_states(hold_dir)
     scores.update(planning_scores(roadmap, truth, z_hold, [hold_states_by_path[p] for p in hold.paths], task,

@@ -1,6 +1,6 @@
 """What each roadmap node looks like and which state the robot believes it is: `RUN/nodes.json` + `RUN/nodes/`.
 
-Written by `train` after the roadmap, so a run folder is enough to plan,
+Written into the run folder with the roadmap (`learning.run.write_run`), so a run folder is enough to plan,
 draw storyboards and set up a simulation without its dataset.  The
 believed state of a node is the state most of its members were recorded in
 by the collecting robot's log; the roadmap search never reads it — it only
@@ -39,60 +39,48 @@ def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
-def write_appearance(run: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:
-    """RUN/appearance.npz: signatures of a seeded sample of the training images."""
+def write_appearance(folder: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:
+    """FOLDER/appearance.npz: signatures of a seeded sample of the training images."""
     import cv2
-    from scenes.files import atomic_write
-    import io
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(images), size=min(APPEARANCE_IMAGES, len(images)), replace=False)
     sigs = [signature(cv2.imread(str(train_dir / images[i]), cv2.IMREAD_COLOR)[:, :, ::-1]) for i in sorted(pick)]
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, signatures=np.stack(sigs).astype(np.float16))
-    atomic_write(Path(run) / "appearance.npz", buffer.getvalue())
+    np.savez_compressed(Path(folder) / "appearance.npz", signatures=np.stack(sigs).astype(np.float16))
 
 
-def describe_nodes(run: str | Path, data: str | Path) -> dict:
-    """Write nodes.json (believed state, members, share agreeing, representative) and one thumbnail a node."""
+def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path) -> dict:
+    """FOLDER/nodes.json (believed state, members, share agreeing, representative) and one thumbnail a node.
+
+    Called by `learning.run.write_run` inside the run's atomic write.
+    """
     import cv2
     from learning.metrics import load_states
-    from learning.roadmap import Roadmap, distances
-    run, data = Path(run), Path(data)
-    roadmap = Roadmap.load(run)
-    enc = np.load(run / "encodings.npz", allow_pickle=False)
-    images = [str(p) for p in enc["images"]]
-    train_dir = data / "train" if (data / "train").exists() else data
+    from learning.roadmap import distances
+    folder, train_dir = Path(folder), Path(train_dir)
+    images = [str(p) for p in encodings["images"]]
     states = load_states(train_dir)
-    folder = run / "nodes"
-    folder.mkdir(exist_ok=True)
+    (folder / "nodes").mkdir(exist_ok=True)
     nodes = []
     for k in range(roadmap.n_nodes):
         members = np.flatnonzero(roadmap.labels == k)
         votes = Counter(states[images[i]] for i in members)
         state, count = votes.most_common(1)[0]
-        d = distances(enc["z"][members], roadmap.centers[k:k + 1], roadmap.metric)[:, 0]
+        d = distances(encodings["z"][members], roadmap.centers[k:k + 1], roadmap.metric)[:, 0]
         rep = images[int(members[int(d.argmin())])]
         bgr = cv2.imread(str(train_dir / rep), cv2.IMREAD_COLOR)
         thumb = cv2.resize(bgr, (THUMBNAIL_PX, THUMBNAIL_PX), interpolation=cv2.INTER_AREA)[:, :, ::-1]
-        write_png(folder / f"{k:04d}.png", np.ascontiguousarray(thumb))
+        write_png(folder / "nodes" / f"{k:04d}.png", np.ascontiguousarray(thumb))
         nodes.append({"node": k, "believed_state": state, "members": int(len(members)),
                       "agreement": round(count / len(members), 4), "image": f"nodes/{k:04d}.png"})
     doc = {"nodes": nodes}
-    atomic_write_json(run / "nodes.json", doc)
-    write_appearance(run, train_dir, images)
+    atomic_write_json(folder / "nodes.json", doc)
     return doc
 
 
-def load_appearance(run: str | Path) -> np.ndarray | None:
-    path = Path(run) / "appearance.npz"
-    if not path.exists():
-        return None
-    with np.load(path, allow_pickle=False) as f:
+def load_appearance(run: str | Path) -> np.ndarray:
+    with np.load(Path(run) / "appearance.npz", allow_pickle=False) as f:
         return f["signatures"].astype(np.float32)
 
 
 def load_nodes(run: str | Path) -> list[dict]:
-    path = Path(run) / "nodes.json"
-    if not path.exists():
-        return []
-    return json.loads(path.read_text())["nodes"]
+    return json.loads((Path(run) / "nodes.json").read_text())["nodes"]

@@ -13,7 +13,7 @@
 Planning encodes start and goal, takes the nearest node of each (by the latent distance the model trained
 with) and returns all shortest paths with their actions.  A start or goal farther from its nearest node
 than that node's own radius is refused, not snapped.  A node's radius is derived from the roadmap itself:
-`radius_scale` (default `RADIUS_SCALE` = 2.5) x the 95th percentile of its members' distances to its centre (at least the median radius
+`radius_scale` (default `core.defaults.RADIUS_SCALE`, 2.5) x the 95th percentile of its members' distances to its centre (at least the median radius
 of all nodes, so that a small tight cluster does not refuse its own kind).
 
 The fitted roadmap is plain arrays and JSON (`save` / `load`): no pickles, and the same data always give
@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-RADIUS_SCALE = 2.5
+from core.defaults import MAX_PATHS, RADIUS_SCALE, training
+
 ROADMAP_VERSION = 1
 
 
@@ -90,20 +92,21 @@ class Roadmap:
     labels: np.ndarray                   # (N,) node of each training encoding, -1 for noise
     edges: dict = field(default_factory=dict)   # (u, v) -> {"action": (pick, place), "support": n}, both directions
     metric: str = "l2"
-    min_cluster_size: int = 5
+    min_cluster_size: int = training("min_cluster_size")
     min_samples: int | None = None
     selection: str = "eom"
-    min_support: int = 1
-    deterministic: bool = True
+    min_support: int = training("min_edge_support")
+    deterministic: bool = training("deterministic_actions")
     radius_scale: float = RADIUS_SCALE
-    _graph: object = field(default=None, repr=False, compare=False)
     _adj: list | None = field(default=None, repr=False, compare=False)
 
     # -- fitting -----------------------------------------------------------------------
     @classmethod
-    def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray, min_cluster_size: int = 5,
+    def fit(cls, z: np.ndarray, pairs: np.ndarray, actions: np.ndarray,
+            min_cluster_size: int = training("min_cluster_size"),
             metric: str = "l2", min_samples: int | None = None, selection: str = "eom",
-            min_support: int = 1, deterministic: bool = True, radius_scale: float = RADIUS_SCALE) -> "Roadmap":
+            min_support: int = training("min_edge_support"),
+            deterministic: bool = training("deterministic_actions"), radius_scale: float = RADIUS_SCALE) -> "Roadmap":
         """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place.
 
         `min_samples` (HDBSCAN's k of the core distance; None: = min_cluster_size) and `selection`
@@ -149,16 +152,6 @@ class Roadmap:
         """Unordered node pairs joined by action pairs (|E| of the paper)."""
         return len({tuple(sorted(uv)) for uv in self.edges})
 
-    def graph(self):
-        """The undirected networkx graph (for analysis; planning uses its own breadth-first search)."""
-        import networkx as nx
-        if self._graph is None:
-            g = nx.Graph()
-            g.add_nodes_from(range(self.n_nodes))
-            g.add_edges_from({tuple(sorted(uv)) for uv in self.edges})
-            self._graph = g
-        return self._graph
-
     # -- planning ----------------------------------------------------------------------
     def nearest(self, z: np.ndarray) -> tuple[int, float]:
         if self.n_nodes == 0:
@@ -167,8 +160,12 @@ class Roadmap:
         k = int(d.argmin())
         return k, float(d[k])
 
-    def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = 100) -> Plan | Refusal | None:
-        """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable."""
+    def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = MAX_PATHS,
+             avoid: Mapping | None = None) -> Plan | Refusal | None:
+        """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable.
+
+        `avoid`: (u, v) -> how often that edge failed in execution (see `shortest_paths`).
+        """
         ends = []
         for which, z in (("start", z_start), ("goal", z_goal)):
             node, dist = self.nearest(z)
@@ -176,20 +173,42 @@ class Roadmap:
                 return Refusal(which, dist, float(self.radius[node]) if node >= 0 else 0.0)
             ends.append(node)
         start, goal = ends
-        paths = self.shortest_paths(start, goal, max_paths)
+        paths = self.shortest_paths(start, goal, max_paths, avoid)
         if not paths:
             return None
-        actions = [[self.edges[(u, v)]["action"] for u, v in zip(p, p[1:])] for p in paths]
-        support = [[self.edges[(u, v)]["support"] for u, v in zip(p, p[1:])] for p in paths]
-        return Plan(start, goal, paths, actions, support)
+        return Plan(start, goal, paths, [self.path_actions(p) for p in paths],
+                    [[self.edges[(u, v)]["support"] for u, v in zip(p, p[1:])] for p in paths])
 
-    def shortest_paths(self, start: int, goal: int, max_paths: int = 100) -> list[list[int]]:
+    def path_actions(self, path: list[int]) -> list[tuple[int, int]]:
+        """The recorded action of each edge along a node path."""
+        return [tuple(self.edges[(u, v)]["action"]) for u, v in zip(path, path[1:])]
+
+    def shortest_paths(self, start: int, goal: int, max_paths: int = MAX_PATHS,
+                       avoid: Mapping | None = None) -> list[list[int]]:
         """All shortest node paths start -> goal (up to `max_paths`, in a fixed order); [] when unreachable.
 
-        Breadth-first from the start, stopping at the goal's depth (so a query costs what the region
-        between start and goal costs, not the whole roadmap), then the paths read back over the
-        shortest-path predecessors.  The same paths as networkx's all_shortest_paths.
+        `avoid` maps an edge (u, v) to how often it failed in execution: the search first leaves out
+        every edge that failed (in either direction); only when no path remains does it use them,
+        the paths with the fewest failures first.  The roadmap's one path search: planning, the
+        closed loop's replanning and the metrics all come here.
         """
+        failed = {frozenset(uv) for uv, n in (avoid or {}).items() if n > 0}
+        if failed:
+            clean = self._search(start, goal, max_paths, failed)
+            if clean:
+                return clean
+            paths = self._search(start, goal, max_paths, set())
+            cost = {frozenset(uv): 0 for uv in failed}
+            for (u, v), n in avoid.items():
+                if frozenset((u, v)) in cost:
+                    cost[frozenset((u, v))] += int(n)
+            return sorted(paths, key=lambda p: sum(cost.get(frozenset(e), 0) for e in zip(p, p[1:])))
+        return self._search(start, goal, max_paths, set())
+
+    def _search(self, start: int, goal: int, max_paths: int, excluded: set) -> list[list[int]]:
+        """Breadth-first from the start, stopping at the goal's depth (a query costs what the region
+        between start and goal costs, not the whole roadmap), then the paths read back over the
+        shortest-path predecessors.  The same paths as networkx's all_shortest_paths."""
         if start == goal:
             return [[start]]
         adj = self._adjacency()
@@ -199,6 +218,8 @@ class Roadmap:
             for u in frontier:
                 du = depth[u] + 1
                 for v in adj[u]:
+                    if excluded and frozenset((u, v)) in excluded:
+                        continue
                     if v not in depth:
                         depth[v], preds[v] = du, [u]
                         nxt.append(v)
@@ -255,5 +276,6 @@ class Roadmap:
                  for e in meta["directed_edges"]}
         return cls(arrays["centers"], arrays["radius"], arrays["labels"], edges, meta["metric"],
                    meta["min_cluster_size"], meta.get("min_samples"), meta.get("selection", "eom"),
-                   meta.get("min_support", 1), meta.get("deterministic", False),
-                   meta.get("radius_scale", 2.0))
+                   meta.get("min_support", training("min_edge_support")),
+                   meta.get("deterministic", training("deterministic_actions")),
+                   meta.get("radius_scale", RADIUS_SCALE))

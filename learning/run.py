@@ -1,4 +1,4 @@
-"""The run folder: what `train` writes and everything downstream loads.
+"""The run folder, this module's alone: every file of a run is written here and loaded back from here.
 
     RUN/config.json          format marker, every hyperparameter, versions, git revision, weights hash
     RUN/weights.safetensors  the model's tensors (safetensors: no pickles anywhere)
@@ -6,11 +6,15 @@
     RUN/curves.csv, curves.png
     RUN/encodings.npz        z of every training image, the (non-augmented) tuples and their actions
     RUN/roadmap.json, .npz   the Latent Space Roadmap built on those encodings (learning/roadmap.py)
+    RUN/nodes.json, nodes/   each node's believed state and thumbnail (learning/nodes.py)
+    RUN/appearance.npz       signatures of training images, to recognise the task of a picture
 
 The folder is written under a temporary name and renamed at the end, so a run
-folder either is complete or does not exist.  Loading checks the format
-marker and the weights' SHA-256, so a file that is not ours, or was changed,
-is refused instead of loaded.
+folder either is complete or does not exist; any run `train` or `benchmark`
+makes can plan.  A run stays as it was trained: what later executions learn
+(repairs) is kept beside it, in `RUN.repairs.json`.  Loading checks the format
+marker, that every file is there and the weights' SHA-256, so a file that is
+not ours, or was changed, is refused instead of loaded.
 """
 from __future__ import annotations
 
@@ -20,17 +24,20 @@ import os
 import platform
 import shutil
 import subprocess
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from core.errors import BadInput
 from learning.config import TrainConfig
 
 RUN_FORMAT = "visual-tamp-run"
 RUN_VERSION = 1
 
 
-class BadRun(ValueError):
+class BadRun(BadInput):
     """A run folder that is not ours, incomplete, or tampered with."""
 
 
@@ -85,9 +92,22 @@ def _plot_curves(curves: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+PLANNING_FILES = ("config.json", "weights.safetensors", "meta.json", "roadmap.json", "roadmap.npz", "nodes.json",
+                  "appearance.npz")
+RUN_FILES = PLANNING_FILES + ("encodings.npz", "curves.csv")
+
+
+def repairs_path(run: str | Path) -> Path:
+    """Where what executions learn about a run is kept: beside the run folder, never inside it."""
+    run = Path(run)
+    return run.parent / f"{run.name}.repairs.json"
+
+
 def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path: str, curves: list[dict],
-              encodings: dict, force: bool = False, extra: dict | None = None, roadmap=None) -> Path:
+              encodings: dict, roadmap, force: bool = False, extra: dict | None = None) -> Path:
+    """Write every file of a run under a temporary name, then rename it into place whole."""
     from safetensors.numpy import save_file
+    from learning.nodes import write_appearance, write_nodes
     out = Path(out)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     if tmp.exists():
@@ -102,8 +122,9 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         _plot_curves(curves, tmp / "curves.png", f"{cfg.model} on {dataset_meta.get('task')}")
         (tmp / "meta.json").write_text(json.dumps(dataset_meta, indent=2) + "\n")
         np.savez(tmp / "encodings.npz", **encodings)
-        if roadmap is not None:
-            roadmap.save(tmp)
+        roadmap.save(tmp)
+        write_nodes(tmp, roadmap, encodings, Path(data_path))
+        write_appearance(tmp, Path(data_path), [str(p) for p in encodings["images"]])
         config = {"format": RUN_FORMAT, "version": RUN_VERSION, "model": cfg.model, "task": dataset_meta.get("task"),
                   "hyperparameters": cfg.to_dict(), "model_state": model.extra_state() if hasattr(model, "extra_state") else {},
                   "data": str(data_path), "versions": versions(), "git_revision": git_revision(),
@@ -111,7 +132,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
         if out.exists():
             if not force:
-                raise BadRun(f"run folder {out} exists; pass --force to replace it")
+                raise BadRun(f"run folder {out} exists")
             old = out.parent / f".{out.name}.old-{os.getpid()}"
             os.replace(out, old)
             os.replace(tmp, out)
@@ -142,9 +163,12 @@ def load_run(run: str | Path):
     """(model, config dict) of a run folder, after checking it is ours and unchanged."""
     from safetensors import SafetensorError
     from safetensors.numpy import load_file
-    from learning.train import make_model
+    from learning.models.make import make_model
     run = Path(run)
     config = read_config(run)
+    missing = [name for name in RUN_FILES if not (run / name).exists()]
+    if missing:
+        raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
     weights = run / "weights.safetensors"
     if not weights.exists():
         raise BadRun(f"{run} has no weights.safetensors")
@@ -168,3 +192,47 @@ def load_run(run: str | Path):
     if hasattr(model, "load_extra_state"):
         model.load_extra_state(config.get("model_state", {}))
     return model, config
+
+
+@dataclass
+class Run:
+    """A loaded run: what planning needs, with the encoding of camera images beside the model."""
+    path: Path
+    task: str
+    model: object
+    config: dict
+    roadmap: object
+    nodes: list                             # nodes.json entries (believed state, image)
+    appearance: np.ndarray                  # signatures of training images (learning.nodes), to recognise the task
+    distractors: int = 0                    # as in its training data: what the camera checks render
+    appearance_reach: float | None = None   # filled on first use
+
+    def encode(self, rgbs: list[np.ndarray]) -> np.ndarray:
+        """Square uint8 images of any size -> their encodings, resized as the training images were."""
+        from learning.models.encode import encode, model_input
+        size = self.config["hyperparameters"]["image_size"]
+        return encode(self.model, np.stack([model_input(rgb, size) for rgb in rgbs]))
+
+    def locate(self, rgb: np.ndarray) -> tuple[int | None, float]:
+        """The roadmap node an image lands in (None beyond the nearest node's radius) and its distance."""
+        node, dist = self.roadmap.nearest(self.encode([rgb])[0])
+        return (node if node >= 0 and dist <= self.roadmap.radius[node] else None), dist
+
+
+def load_planning_run(run: str | Path) -> Run:
+    """Everything of a run folder that planning uses, checked complete."""
+    from learning.nodes import load_appearance, load_nodes
+    from learning.roadmap import Roadmap
+    run = Path(run)
+    model, config = load_run(run)
+    try:
+        roadmap = Roadmap.load(run)
+        nodes = load_nodes(run)
+        appearance = load_appearance(run)
+        meta = json.loads((run / "meta.json").read_text())
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as error:
+        raise BadRun(f"run {run} has an unreadable roadmap, nodes, appearance or meta file: {error}") from None
+    if len(nodes) != roadmap.n_nodes:
+        raise BadRun(f"run {run}: nodes.json describes {len(nodes)} nodes, its roadmap has {roadmap.n_nodes}")
+    return Run(run, config["task"], model, config, roadmap, nodes, appearance,
+               distractors=int(meta.get("distractors", 0) or 0))

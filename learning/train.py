@@ -1,4 +1,4 @@
-"""The one training loop every network shares, and encoding.
+"""The one training loop every network shares: dataset folder -> trained model -> run folder.
 
 Models differ only in their `loss` (see learning/models/*.py); batching,
 seeding, devices, progress and curves live here once.
@@ -10,56 +10,19 @@ import time
 import numpy as np
 import torch
 
-from learning.config import AUTOENCODERS, SIAMESE, TrainConfig
-from learning.models.autoencoder import AutoEncoderModel, mean_action_distance
-from learning.models.pca import PCAModel
-from learning.models.siamese import SiameseModel
-
-
-def make_model(cfg: TrainConfig, seeded: bool = True):
-    """A fresh model, its weights initialised from `cfg.seed` (same seed, same model).
-
-    `seeded=False` for a model whose weights are loaded next: seeding turns on
-    torch's deterministic mode, whose first call imports torch._inductor (~3 s
-    of every `plan`).
-    """
-    if seeded:
-        seed_everything(cfg.seed)
-    if cfg.model == "pca":
-        return PCAModel(cfg)
-    if cfg.model == "raw":
-        from learning.models.raw import RawModel
-        return RawModel(cfg)
-    if cfg.model in AUTOENCODERS:
-        return AutoEncoderModel(cfg)
-    if cfg.model in SIAMESE:
-        return SiameseModel(cfg)
-    raise ValueError(f"unknown model {cfg.model!r}")
+from core.errors import BadInput
+from learning.config import TrainConfig
+from learning.models.autoencoder import mean_action_distance
+from learning.models.encode import encode, to_tensor
+from learning.models.make import make_model, seed_everything
 
 
 def pick_device(name: str) -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("--device cuda: no CUDA device here")
+        raise BadInput("no CUDA device here")
     return torch.device(name)
-
-
-def to_tensor(images: np.ndarray, device) -> torch.Tensor:
-    # contiguous NCHW: a permuted (channels-last) input crashed oneDNN convolutions with 8 channels
-    return torch.from_numpy(images).to(device).permute(0, 3, 1, 2).contiguous().float().div_(255.0)
-
-
-@torch.no_grad()
-def encode(model, images: np.ndarray, device=None, batch: int = 256) -> np.ndarray:
-    """(N, S, S, 3) uint8 -> (N, latent_dim) float32."""
-    if model.net is None:
-        return model.encode(images).astype(np.float32)
-    device = device or next(model.net.parameters()).device
-    model.net.eval()
-    out = [model.net.encode(to_tensor(images[k:k + batch], device)).cpu().numpy()
-           for k in range(0, len(images), batch)]
-    return np.concatenate(out).astype(np.float32)
 
 
 def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) -> bool:
@@ -81,12 +44,6 @@ def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) ->
     return not np.array_equal(plain, augmented)
 
 
-def seed_everything(seed: int) -> None:
-    torch.manual_seed(seed)
-    np.random.seed(seed % 2**32)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-
-
 def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device, progress: bool = True) -> list[dict]:
     """Train `model` on (i, j, s, augmented) tuples over `images`; returns one curve row per epoch."""
     from tqdm import tqdm
@@ -100,7 +57,7 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     rng = np.random.default_rng(cfg.seed)
     rows = model.select_tuples(tuples)
     if len(rows) == 0:
-        raise ValueError("the dataset has no tuples this model can learn from (CE-Siamese needs similar pairs)")
+        raise BadInput("the dataset has no tuples this model can learn from (CE-Siamese needs similar pairs)")
     curves = []
     bar = tqdm(range(cfg.epochs), desc=f"train {cfg.model}", unit="epoch", disable=not progress, dynamic_ncols=True)
     for epoch in bar:
@@ -141,7 +98,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     from learning.dataset import load_images, load_pairs, resolve_split, training_tuples
     from learning.run import BadRun, write_run
     if Path(out).exists() and not force:
-        raise BadRun(f"run folder {out} exists; pass --force to replace it")
+        raise BadRun(f"run folder {out} exists")
     split = resolve_split(data)
     pairs = load_pairs(split)
     cfg = cfg.resolved(pairs.meta.get("task", ""))

@@ -45,13 +45,16 @@ def render_pair(task: str, seed: int, out: Path) -> tuple[Path, Path, str, str]:
     return paths[0], paths[1], start, goal
 
 
-def demo(task: str = "box_manipulation", seed: int = 0, out: str | Path = "demo_out", log=None, html: bool = True,
-         **loop) -> dict:
-    """`loop`: closed_loop, perturb, perturb_max, slip, max_replans, save_repairs (see pipeline.plan.plan)."""
-    from pipeline.plan import plan
-    out = Path(out)
+def demo(task: str = "box_manipulation", seed: int = 0, options=None, log=None) -> dict:
+    """Render the pair into `options.out` and plan it (`options`: pipeline.plan.PlanOptions; its task and
+    seed are the demo's); plan.json's content plus what the demo rendered."""
+    from dataclasses import replace
+
+    from pipeline.plan import PlanOptions, plan
+    options = replace(options or PlanOptions(out="demo_out"), task=task, run=None, seed=seed)
+    out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
     start_png, goal_png, start, goal = render_pair(task, seed, out)
-    doc = plan(str(start_png), str(goal_png), task=task, out=out, seed=seed, log=log, html=html, **loop)
+    doc = plan(str(start_png), str(goal_png), options, log=log).as_dict()
     doc["demo"] = {"start_png": str(start_png), "goal_png": str(goal_png), "true_start": start, "true_goal": goal}
     return doc

@@ -6,8 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
+from core.errors import BadInput
 
-class BadImage(ValueError):
+
+class BadImage(BadInput):
     """An input image that cannot be used (message names the file and why)."""
 
 

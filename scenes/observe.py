@@ -13,11 +13,12 @@ from functools import lru_cache
 
 import numpy as np
 
+from core import defaults
 from scenes.layout import CLUTTER, CLUTTER_REGION, FLOOR_Z, PERSON_REGION, SA_SHELF_DEPTH, SA_SHELF_CENTER_X, SA_UNIT_WIDTH, get_layout
 from scenes.rules import get_task
 from scenes.world import N_LIGHT_RIGS, PALETTE_SIZE, PARKED_Z, build_world
 
-DEFAULT_SIZE = 256
+DEFAULT_SIZE = defaults.IMAGE_PX      # core.defaults: one place for every default
 BLUR_PROBABILITY = 0.1
 DISTRACTOR_PROBABILITY = 0.8
 

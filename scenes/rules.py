@@ -11,10 +11,12 @@ import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 
+from core.errors import BadInput
+
 N_OBJECTS = 4
 
 
-class BadState(ValueError):
+class BadState(BadInput):
     """A state string that breaks the task's rules (message says which rule)."""
 
 

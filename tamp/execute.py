@@ -1,10 +1,11 @@
-"""Lower and simulate an action sequence from a start state: the `execute` command's one function.
+"""One simulated execution stepped an action at a time (`Executor`), and the `execute` command's one function.
 
 Each action is lowered from the objects' poses as the simulation left them
 (the planner sees where things really are, as a robot with perception
-would) and simulated before the next is lowered; the sequence stops at the
-first action that cannot be lowered or whose simulated outcome is not the
-state the task rules expect.
+would) and simulated before the next is lowered.  The loop over actions is
+`tamp.episode.run_episode`'s: `execute` runs the open loop, which stops at
+the first action that cannot be lowered or whose simulated outcome is not
+the state the task rules expect.
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.defaults import SLIP_OPEN_AFTER_S
 from scenes.files import atomic_write
 from scenes.rules import Action, get_task
 from tamp.export import trajectory_document, write_trajectory
@@ -56,7 +58,7 @@ class Execution:
             "actions": [a.as_dict() for a in self.actions],
             "motion": motion,
             "simulation": {
-                "ran": bool(self.verdicts),
+                "ran": bool(self.verdicts) or not self.actions,
                 "final_state": self.final_state,
                 "success": self.success,
                 "per_action": self.verdicts,
@@ -70,7 +72,6 @@ class Execution:
         }
 
 
-SLIP_OPEN_AFTER_S = 1.0     # a slipping grasp: the fingers open this long after closing
 _SCENES: dict = {}
 
 
@@ -138,13 +139,14 @@ class Executor:
         self.trajectories: list = []
         self.state: str | None = start_state
 
-    def step(self, action: Action, expected: str | None = None, slip: bool = False, home: bool = True) -> dict:
-        """Lower and simulate one action; the verdict dict (success against `expected`, else the rules').
+    def step(self, action: Action, slip: bool = False, home: bool = True) -> dict:
+        """Lower and simulate one action; the verdict dict: success when the simulated state is what the
+        task rules make of the state before it.
 
         `home=False`: the arm stays at the retreat pose, for an open-loop next action (no camera look between)."""
         r = self.result
-        want = expected
-        if want is None and self.state is not None and self.rules.is_legal(self.state, action):
+        want = None
+        if self.state is not None and self.rules.is_legal(self.state, action):
             want = self.rules.apply(self.state, action)
         r.actions.append(action)
         t0 = time.perf_counter()
@@ -208,8 +210,8 @@ class Executor:
         """Stop the recording, write trajectory and replay, and close the books."""
         r = self.result
         self.sim.finish_recording()
-        r.final_state = self.state if r.verdicts else None
-        r.success = bool(r.verdicts) and len(r.verdicts) == len(r.actions) and all(v["success"] for v in r.verdicts)
+        r.final_state = self.state          # the start state when no action ran
+        r.success = len(r.verdicts) == len(r.actions) and all(v["success"] for v in r.verdicts)
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             done = [m.action for m in r.motions if m.ok][:len(self.trajectories)]
@@ -228,11 +230,9 @@ class Executor:
 def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | None = None, *,
             html: bool = True, faults: Faults | None = None, log=None) -> Execution:
     """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure)."""
-    expected = check_sequence(task, start_state, actions)
+    from tamp.episode import FixedSequence, run_episode
+    check_sequence(task, start_state, actions)
     executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
-    for k, (action, want) in enumerate(zip(actions, expected)):
-        if not executor.step(action, want, home=k == len(actions) - 1)["success"]:
-            break
-    result = executor.finish()
+    result = run_episode(executor, FixedSequence(actions)).execution
     result.actions = list(actions)
     return result

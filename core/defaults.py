@@ -1,0 +1,63 @@
+"""Every default of the project in one place: the code, the CLI's help and docs/ read them from here.
+
+Where the paper's value is far too slow on a 2-core CPU we choose a faster
+default and say so beside it: the paper's value stays one flag away.
+"""
+from __future__ import annotations
+
+# -- observations and datasets -------------------------------------------------------
+IMAGE_PX = 256                  # side of a rendered observation (the paper's 256)
+PAIRS = 2500                    # training tuples a dataset (the paper's 2500)
+HOLDOUT = {"box_manipulation": 334, "box_stacking": 500, "shelf_arrangement": 2500}   # holdout tuples, as the paper's
+COLLECT_WORKERS = 2             # rendering processes, each with its own Drake world
+P_ACTION = 0.52                 # share of action pairs (the paper: ~1300 of 2500)
+HOLDOUT_SEED_OFFSET = 1_000_003  # the holdout's episode seed is the dataset seed plus this
+
+# -- training: name -> (our default, the paper's value, what it is) -------------------
+TRAINING = {
+    "latent_dim": (12, 12, "latent dimension, all models"),
+    "image_size": (64, 256, "input side in px (images are resized with area averaging)"),
+    "epochs_autoencoder": (30, 500, "epochs of AE, beta-VAE, PC-AE, PC-VAE"),
+    "epochs_siamese": (40, 100, "epochs of PC-Siamese and CE-Siamese"),
+    "batch_size": (64, 64, "tuples a batch (AE/VAE in the paper; ours for all)"),
+    "lr": (1e-3, None, "Adam learning rate"),
+    "base_channels": (8, None, "channels of the ResNet's first stage, doubling per stage (not stated in the paper)"),
+    "stages_box": (4, None, "ResNet stages for the box tasks"),
+    "stages_shelf": (6, None, "ResNet stages for the shelf (the paper's larger ResNet)"),
+    "beta": (2.0, 2.0, "final beta of beta-VAE and PC-VAE (the appendix also says 1.5)"),
+    "alpha": (100.0, 100.0, "final weight of the PC loss in PC-AE"),
+    "gamma": (2500.0, 2500.0, "final weight of the PC loss in PC-VAE"),
+    "warmup": (0.3, None, "share of epochs over which beta, alpha and gamma ramp up from 0"),
+    "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance (PC-AE/PC-VAE: measured from the plain model)"),
+    "channels": (16, None, "Siamese conv channels"),
+    "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
+    "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
+    "min_cluster_size": (5, 5, "HDBSCAN m of the roadmap (the paper: 5 in simulation, 2 on real data)"),
+    "min_edge_support": (1, 1, "action pairs a roadmap edge needs; 2 removed BM_st's shortcut edges as well as "
+                               "deterministic_actions at 10000-20000 tuples but cut most edges at 2500"),
+    "deterministic_actions": (True, False, "of a node's edges with the same recorded action keep only the best "
+                                           "supported (BM_st, 20000 tuples: c_e 0.97 -> 1.00, % any 81 -> 99.5)"),
+    "radius_scale": (2.5, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
+                                "centre (2.0 refused 1 % of BS_f's own holdout images)"),
+}
+
+
+def training(name: str):
+    """Our default of one training setting."""
+    return TRAINING[name][0]
+
+
+RADIUS_SCALE = training("radius_scale")
+
+# -- evaluation and the comparison --------------------------------------------------
+QUERIES = 1000                  # random start/goal holdout pairs of the planning metrics (the paper's 1000)
+BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
+
+# -- planning and execution ---------------------------------------------------------
+MAX_PATHS = 100                 # shortest roadmap paths returned per query
+MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
+MAX_REPLANS = 5                 # closed loop: replans before it gives up
+PERTURB_MAX = 1                 # at most this many injected perturbations an episode
+SLIP_OPEN_AFTER_S = 1.0         # a slipping grasp: the fingers open this long after closing
+CLOSED_LOOP_STEPS = 4           # closed loop step budget: this x (path length + replans + 1)
+SUPPORT_HALF = 5                # confidence: an edge backed by n action pairs scores n / (n + 5)

@@ -1,0 +1,121 @@
+"""Which run plans a pair of images: the one asked for, or the shipped default whose task the images show.
+
+The task is recognised from the pixels: each run keeps signatures of its
+training images (`RUN/appearance.npz`, learning/nodes.py) and an image
+belongs to the task whose training images it lies nearest, if it lies
+within their own spread at all.  A roadmap's radius alone lets some
+pictures through (an encoder maps every image somewhere); the scenes
+themselves differ plainly.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from core.errors import Refused
+from learning.run import Run
+from learning.run import load_planning_run as _load
+from pipeline.observation import Observation
+from scenes.rules import get_task
+
+DEFAULTS_DIR = Path(__file__).resolve().parents[1] / "models"
+BLANK_STD = 4.0             # grey levels: an image this flat shows no scene
+APPEARANCE_MARGIN = 1.15    # a scene is "known" within 1.15x the farthest training image's nearest neighbour
+
+_RUNS: dict = {}            # path -> (config.json mtime, Run): a process plans many times from one run
+
+
+def default_run(task: str) -> Path:
+    return DEFAULTS_DIR / task
+
+
+def shipped_defaults() -> list[Path]:
+    return [f for f in sorted(DEFAULTS_DIR.iterdir()) if (f / "config.json").exists()] if DEFAULTS_DIR.exists() else []
+
+
+def load_planning_run(path: str | Path) -> Run:
+    """`learning.run.load_planning_run`, cached per process while the run's config.json is unchanged."""
+    path = Path(path)
+    try:
+        stamp = (path / "config.json").stat().st_mtime_ns
+    except OSError:
+        stamp = None
+    key = str(path.resolve())
+    cached = _RUNS.get(key)
+    if cached is not None and stamp is not None and cached[0] == stamp:
+        return cached[1]
+    loaded = _load(path)
+    _RUNS[key] = (stamp, loaded)
+    return loaded
+
+
+def _appearance_reach(run: Run) -> float:
+    """How far from its nearest neighbour a training image of this run can lie (leave one out, max)."""
+    if run.appearance_reach is None:
+        from learning.nodes import signature_distances
+        d = signature_distances(run.appearance, run.appearance)
+        np.fill_diagonal(d, np.inf)
+        run.appearance_reach = float(d.min(1).max())
+    return run.appearance_reach
+
+
+def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
+    """The task whose training images the observation's layout is nearest to (signatures, pixels).
+
+    Refuses a flat (blank) image or one farther from every task's images than
+    their own spread (noise, another world); `role` ("start"/"goal") names it.
+    """
+    import cv2
+    from learning.nodes import signature, signature_distances
+    grey = cv2.cvtColor(np.ascontiguousarray(obs.rgb), cv2.COLOR_RGB2GRAY)
+    if float(grey.std()) < BLANK_STD:
+        raise Refused(f"{role} image {obs.path} is blank (uniform): it shows no scene")
+    sig = signature(obs.rgb)
+    best, best_d, best_ratio = None, float("inf"), float("inf")
+    for run in runs:
+        d = float(signature_distances(run.appearance, sig[None, :]).min())
+        if d < best_d:      # the nearest training image decides the task; its own spread decides "known"
+            best, best_d = run.task, d
+            best_ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
+    if best is None or best_ratio > 1.0:
+        raise Refused(f"{role} image {obs.path} looks like none of the scenes the models know "
+                      f"(no training image of any task is as far from it)")
+    return best
+
+
+def _other_task_check(chosen: Run, start: Observation, goal: Observation) -> None:
+    """Refuse an image that looks like another task's scene more than like this run's."""
+    runs = [chosen] + [r for r in (load_planning_run(f) for f in shipped_defaults()) if r.task != chosen.task]
+    if len(runs) < 2:
+        return
+    for obs, role in ((start, "start"), (goal, "goal")):
+        seen = recognise_task(obs, runs, role)
+        if seen != chosen.task:
+            raise Refused(f"{role} image {obs.path} looks like a {seen} scene, not {chosen.task}")
+
+
+def choose_run(start: Observation, goal: Observation, task: str | None, run: str | Path | None,
+               notes: list) -> Run:
+    """The run given, else the shipped default of the task given, else of the task both images show."""
+    if run is not None:
+        chosen = load_planning_run(run)
+        if task is not None and task != chosen.task:
+            raise Refused(f"run {run} is a {chosen.task} model, not {task}")
+    elif task is not None:
+        get_task(task)
+        if not (default_run(task) / "config.json").exists():
+            raise Refused(f"no shipped default run for {task} (models/{task}); give a run folder")
+        chosen = load_planning_run(default_run(task))
+    else:
+        runs = [load_planning_run(folder) for folder in shipped_defaults()]
+        if not runs:
+            raise Refused("no shipped default runs found (models/); give a run folder")
+        seen = [recognise_task(start, runs, "start"), recognise_task(goal, runs, "goal")]
+        if seen[0] != seen[1]:
+            raise Refused(f"start and goal show different tasks ({seen[0]} and {seen[1]})")
+        chosen = next(r for r in runs if r.task == seen[0])
+        notes.append(f"recognised task {chosen.task}: using the shipped default run {chosen.path.name}")
+        return chosen
+    _other_task_check(chosen, start, goal)
+    return chosen
