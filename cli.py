@@ -67,7 +67,7 @@ def cmd_render(args) -> None:
 
 
 def cmd_collect(args) -> None:
-    from learning.collect import CollectConfig, collect
+    from learning.collect import CollectConfig, DatasetExists, collect
     from scenes.rules import get_task
     get_task(args.task)
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
@@ -75,7 +75,10 @@ def cmd_collect(args) -> None:
                            distractors=args.distractors, seed=args.seed, size=args.size)
     if args.workers < 1:
         _fail("--workers must be at least 1")
-    summary = collect(config, args.out, workers=args.workers, resume=args.resume, progress=True)
+    try:
+        summary = collect(config, args.out, workers=args.workers, resume=args.resume, progress=True)
+    except DatasetExists as exists:
+        _fail(f"{exists} (--resume continues it)")
     lines = [f"{split}: {s['tuples']} tuples, rendered {s['images_rendered']} images at {s['images_per_s']:.1f} images/s"
              for split, s in summary["splits"].items()]
     _emit(args, {"out": str(args.out), **summary}, "\n".join(lines + [f"dataset in {args.out}"]))

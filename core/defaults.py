@@ -54,6 +54,9 @@ QUERIES = 1000                  # random start/goal holdout pairs of the plannin
 BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
 
 # -- planning and execution ---------------------------------------------------------
+BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
+APPEARANCE_IMAGES = 1024        # training images a run keeps as signatures, to recognise its task's scenes
+APPEARANCE_MARGIN = 1.15        # a scene is known within 1.15x the farthest training image's nearest neighbour
 MAX_PATHS = 100                 # shortest roadmap paths returned per query
 MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
 MAX_REPLANS = 5                 # closed loop: replans before it gives up

@@ -10,6 +10,7 @@ import csv
 import io
 from pathlib import Path
 
+from core.errors import BadInput
 from learning.config import TABLE_ROWS, TrainConfig
 
 COLUMNS = ("nodes", "h_c", "c_c", "s_c", "edges", "c_e", "pct_all", "pct_any")
@@ -117,7 +118,7 @@ def run_benchmark(data: str, out: str, task: str, models: list[str] | None = Non
             bar.update(1)
     else:
         if ray_address:
-            raise ValueError("--ray-address needs Ray: pip install '.[cluster]'")
+            raise BadInput("a Ray cluster address needs Ray: pip install '.[cluster]'")
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:

@@ -33,6 +33,10 @@ DATASET_VERSION = 1
 SPLITS = ("train", "holdout")
 
 
+class DatasetExists(BadInput):
+    """The output folder already holds a dataset that `resume` would continue."""
+
+
 @dataclass(frozen=True)
 class CollectConfig:
     task: str
@@ -186,7 +190,7 @@ def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
         if meta is None:
             continue
         if not resume:
-            raise BadInput(f"{out / split} already holds a dataset ({meta.get('task')}, seed {meta.get('seed')}); "
+            raise DatasetExists(f"{out / split} already holds a dataset ({meta.get('task')}, seed {meta.get('seed')}); "
                            "resume it or choose another output folder")
         mine = config.identity(split)
         theirs = meta.get("identity", {})

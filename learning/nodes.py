@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
+from core.defaults import APPEARANCE_IMAGES
 from scenes.files import atomic_write_json
 from scenes.images import write_png
 
 THUMBNAIL_PX = 128
-APPEARANCE_IMAGES = 1024     # training images kept as small signatures, to tell this task's scenes from others'
 SIGNATURE_PX = 32
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.defaults import APPEARANCE_MARGIN, BLANK_STD
 from core.errors import Refused
 from learning.run import Run
 from learning.run import load_planning_run as _load
@@ -20,8 +21,6 @@ from pipeline.observation import Observation
 from scenes.rules import get_task
 
 DEFAULTS_DIR = Path(__file__).resolve().parents[1] / "models"
-BLANK_STD = 4.0             # grey levels: an image this flat shows no scene
-APPEARANCE_MARGIN = 1.15    # a scene is "known" within 1.15x the farthest training image's nearest neighbour
 
 _RUNS: dict = {}            # path -> (config.json mtime, Run): a process plans many times from one run
 

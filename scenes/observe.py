@@ -14,6 +14,7 @@ from functools import lru_cache
 import numpy as np
 
 from core import defaults
+from core.errors import BadInput
 from scenes.layout import CLUTTER, CLUTTER_REGION, FLOOR_Z, PERSON_REGION, SA_SHELF_DEPTH, SA_SHELF_CENTER_X, SA_UNIT_WIDTH, get_layout
 from scenes.rules import get_task
 from scenes.world import N_LIGHT_RIGS, PALETTE_SIZE, PARKED_Z, build_world
@@ -82,7 +83,7 @@ def sample_factors(task: str, state: str, view: str, rng: np.random.Generator, d
     layout = get_layout(task)
     get_task(task).check_state(state)
     if view not in layout.cameras:
-        raise ValueError(f"unknown view {view!r} for task {task}; views: {', '.join(layout.cameras)}")
+        raise BadInput(f"unknown view {view!r} for task {task}; views: {', '.join(layout.cameras)}")
     n_occupied = state.count("1")
     occupied = [k for k, c in enumerate(state) if c == "1"]
     order = [int(i) for i in rng.permutation(len(layout.objects))[:n_occupied]]

@@ -29,5 +29,19 @@ def test_benchmark_cli_end_to_end(tmp_path):
     result = json.loads(r.stdout)
     assert [row["model"] for row in result["rows"]] == ["raw", "pca"]
     assert (out / "table.md").exists() and (out / "table.csv").exists() and (out / "data" / "holdout").exists()
+    # A run the benchmark made plans: from a training image to itself (no action needed) where the run has a
+    # node; on this tiny dataset a run may have none, and then the planner refuses the image for that reason.
+    import numpy as np
+    for model in ("raw", "pca"):
+        run = out / "runs" / model
+        enc = np.load(run / "encodings.npz", allow_pickle=False)
+        labels = np.load(run / "roadmap.npz", allow_pickle=False)["labels"]
+        member = int(np.flatnonzero(labels >= 0)[0]) if (labels >= 0).any() else 0
+        image = out / "data" / "train" / str(enc["images"][member])
+        r = run_cli("plan", "--start", image, "--goal", image, "--run", run, "--no-sim", "--out", tmp_path / model)
+        if (labels >= 0).any():
+            assert r.returncode == 0 and (tmp_path / model / "plan.json").exists(), r.stderr
+        else:
+            assert r.returncode == 2 and "no known state" in r.stderr, r.stderr
     r = run_cli("benchmark", "--task", "box_stacking", "--views", "front", "--models", "pca,vit", "--out", out)
     assert r.returncode == 2 and "unknown model 'vit'" in r.stderr

@@ -6,8 +6,11 @@ import pytest
 
 import cli
 from conftest import ROOT
-from pipeline.closed_loop import load_repairs, paths_avoiding, run_closed_loop
-from pipeline.plan import _observer, load_planning_run
+from learning.run import repairs_path
+from pipeline.choose_run import load_planning_run
+from pipeline.closed_loop import RoadmapPolicy, load_repairs
+from pipeline.plan import _render
+from tamp.episode import Disturbances, StopRule, run_episode
 from tamp.execute import Executor
 
 BM = "box_manipulation"
@@ -42,26 +45,29 @@ def _loop(loaded, rng, **faults):
     import numpy as np
     start_node, goal_node = _nodes(loaded, [START, GOAL])
     executor = Executor(BM, START, None, html=False, log=lambda _: None)
-    report = run_closed_loop(loaded, executor, start_node, goal_node, GOAL, rng=rng, max_replans=4,
-                             observe=_observer(loaded, "top", np.random.default_rng(5)), log=lambda _: None, **faults)
-    return report, executor
+    policy = RoadmapPolicy(loaded.roadmap, start_node, goal_node, max_replans=4, log=lambda _: None)
+    camera = np.random.default_rng(5)
+    episode = run_episode(executor, policy, rng=rng, disturbances=Disturbances(**faults),
+                          stop=StopRule(at_failure=False, max_steps=policy.step_budget(4)),
+                          observe=lambda state: loaded.locate(_render(loaded, state, "top", int(camera.integers(1 << 30)))))
+    return episode, policy
 
 
 def test_closed_loop_notices_a_perturbation_and_still_reaches_the_goal(loaded):
     # step 1: no slip (1.0), then a perturbation (0.0 < 1): someone moves an object after the first action
-    report, executor = _loop(loaded, ScriptedRng([1.0, 0.0]), perturb=1.0, perturb_max=1)
-    assert len(report.perturbations) == 1
-    assert report.replans >= 1 and report.observed_nodes[1] != report.steps[0]["expected"]
-    assert report.reached and executor.state == GOAL, report.stop_reason
+    episode, policy = _loop(loaded, ScriptedRng([1.0, 0.0]), perturb=1.0, perturb_max=1)
+    assert len(episode.perturbations) == 1
+    assert policy.replans >= 1 and policy.observed_nodes[1] != episode.steps[0].info["expected"]
+    assert episode.execution.final_state == GOAL, episode.stop_reason
 
 
 def test_closed_loop_notices_a_slip_and_still_reaches_the_goal(loaded):
-    report, executor = _loop(loaded, ScriptedRng([0.0]), slip=0.5)       # only the first grasp slips
-    first = report.steps[0]
-    assert first["slipped"] and not first["verdict"]["success"]
-    assert report.replans >= 1
-    assert report.reached and executor.state == GOAL, report.stop_reason
-    assert report.failures[(first["from"], first["expected"])] >= 1
+    episode, policy = _loop(loaded, ScriptedRng([0.0]), slip=0.5)       # only the first grasp slips
+    first = episode.steps[0]
+    assert first.slipped and not first.verdict["success"]
+    assert policy.replans >= 1
+    assert episode.execution.final_state == GOAL, episode.stop_reason
+    assert policy.failures[(first.info["from"], first.info["expected"])] >= 1
 
 
 def test_an_edge_that_always_fails_is_avoided_on_the_next_plan(tmp_path, capsys):
@@ -77,9 +83,13 @@ def test_an_edge_that_always_fails_is_avoided_on_the_next_plan(tmp_path, capsys)
     first = json.loads(_ok(capsys, *args, "--no-sim", "--out", str(tmp_path / "a"), "--json"))
     assert len(first["actions"]) == 1
     edge = tuple(first["nodes"])
-    # Every grasp slips: the edge fails every time; the failures are saved to the run.
-    _ok(capsys, *args, "--closed-loop", "--slip", "1", "--max-replans", "1", "--save-repairs", "--no-html",
-        "--out", str(tmp_path / "b"), "--json")
+    # Every grasp slips: the edge fails every time (exit 3); the failures are saved beside the run, not in it.
+    before = sorted(p.name for p in run.iterdir())
+    code = cli.main([*args, "--closed-loop", "--slip", "1", "--max-replans", "1", "--save-repairs", "--no-html",
+                     "--out", str(tmp_path / "b"), "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 3 and doc["verdict"] == "failed" and doc["repairs_file"] == str(repairs_path(run))
+    assert sorted(p.name for p in run.iterdir()) == before and repairs_path(run).parent == run.parent
     repairs = load_repairs(run)
     assert repairs[edge] >= 1
     again = json.loads(_ok(capsys, *args, "--no-sim", "--out", str(tmp_path / "c"), "--json"))
@@ -105,9 +115,17 @@ def test_bad_fault_options_exit_2(tmp_path, capsys, args, words):
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1, err
 
 
-def test_paths_avoiding_prefers_clean_edges(loaded):
+def test_shortest_paths_avoid_failed_edges(loaded):
     a, b = _nodes(loaded, [START, GOAL])
-    direct = paths_avoiding(loaded.roadmap, a, b, {})
-    assert direct == [[a, b]]
-    around = paths_avoiding(loaded.roadmap, a, b, {(a, b): 3})
-    assert around and all((a, b) not in set(zip(p, p[1:])) for p in around)
+    assert loaded.roadmap.shortest_paths(a, b, avoid={}) == [[a, b]]
+    around = loaded.roadmap.shortest_paths(a, b, avoid={(a, b): 3})
+    assert around and all((a, b) not in set(zip(p, p[1:])) and (b, a) not in set(zip(p, p[1:])) for p in around)
+
+
+def test_a_broken_repairs_file_is_one_clear_error(tmp_path):
+    from learning.run import BadRun
+    run = tmp_path / "run"
+    run.mkdir()
+    repairs_path(run).write_text("{not json")
+    with pytest.raises(BadRun, match="repairs file"):
+        load_repairs(run)

@@ -6,7 +6,8 @@ import shutil
 import pytest
 
 from conftest import run_cli
-from learning.collect import BadInput, CollectConfig, collect
+from core.errors import BadInput
+from learning.collect import CollectConfig, collect
 from scenes.images import read_png_text
 from scenes.rules import Action, get_task
 
@@ -72,7 +73,7 @@ def test_resume_after_a_kill_loses_and_duplicates_nothing(dataset, tmp_path):
     meta = json.loads((out / "train" / "meta.json").read_text())
     meta["complete"] = False
     (out / "train" / "meta.json").write_text(json.dumps(meta))
-    with pytest.raises(BadInput, match="--resume"):
+    with pytest.raises(BadInput, match="already holds a dataset"):
         collect(CONFIG, out, workers=1, progress=False)
     summary = collect(CONFIG, out, workers=1, resume=True, progress=False)
     assert summary["splits"]["train"]["images_rendered"] == 13

@@ -10,7 +10,9 @@ from learning.collect import CollectConfig, collect
 from learning.config import MODELS, TrainConfig
 from learning.dataset import BadDataset, load_images, load_pairs, training_tuples
 from learning.run import BadRun, load_run
-from learning.train import encode, fit, make_model, pick_device, sees_augmented_tuples, train_run
+from learning.models.encode import encode
+from learning.models.make import make_model
+from learning.train import fit, pick_device, sees_augmented_tuples, train_run
 
 SIZE = 32     # tiny images keep CI fast; the code path is the one 64/256 px take
 
@@ -33,7 +35,7 @@ def test_every_model_trains_and_round_trips(data, tmp_path, model):
     summary = train_run(str(data), _cfg(model), str(run), progress=False)
     assert summary["model"] == model
     for name in ("config.json", "weights.safetensors", "meta.json", "curves.csv", "curves.png", "encodings.npz",
-                 "roadmap.json", "roadmap.npz"):
+                 "roadmap.json", "roadmap.npz", "nodes.json", "appearance.npz"):
         assert (run / name).exists(), name
     config = json.loads((run / "config.json").read_text())
     assert config["hyperparameters"]["latent_dim"] == 12 and config["versions"]["torch"]
@@ -42,6 +44,8 @@ def test_every_model_trains_and_round_trips(data, tmp_path, model):
     from learning.roadmap import Roadmap
     roadmap = Roadmap.load(run)
     assert roadmap.labels.shape == (41,) and summary["roadmap"]["nodes"] == roadmap.n_nodes
+    nodes = json.loads((run / "nodes.json").read_text())["nodes"]
+    assert len(nodes) == roadmap.n_nodes and all((run / n["image"]).exists() for n in nodes)
     loaded, _ = load_run(run)
     images = load_images(load_pairs(data / "train"), SIZE)
     assert np.array_equal(encode(loaded, images), saved["z"])        # save/load: identical encodings
@@ -156,3 +160,25 @@ def test_loader_never_parses_states(data):
     assert pairs.pairs.shape[1] == 3 and not hasattr(pairs, "states")
     with pytest.raises(BadDataset):
         load_pairs(data)          # the dataset root is not a split
+
+
+def test_a_run_interrupted_mid_write_does_not_exist(data, tmp_path, monkeypatch):
+    import learning.nodes
+    out = tmp_path / "run"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(learning.nodes, "write_appearance", interrupted)     # the last file of the run
+    with pytest.raises(KeyboardInterrupt):
+        train_run(str(data), _cfg("pca"), str(out), progress=False)
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_a_run_missing_a_file_is_refused_by_name(data, tmp_path):
+    out = tmp_path / "run"
+    train_run(str(data), _cfg("pca"), str(out), progress=False)
+    from learning.run import load_planning_run
+    assert load_planning_run(out).roadmap.n_nodes == len(json.loads((out / "nodes.json").read_text())["nodes"])
+    (out / "nodes.json").unlink()
+    with pytest.raises(BadRun, match="incomplete.*nodes.json"):
+        load_run(out)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from core.errors import BadInput
+
 
 class BasicBlock(nn.Module):
     """He et al.'s two-conv residual block; `stride` 2 halves the image."""
@@ -53,7 +55,7 @@ class ResNetEncoder(nn.Module):
         self.body = nn.Sequential(*layers)
         self.side = image_size // 2 ** stages
         if self.side < 1:
-            raise ValueError(f"{stages} stages need images of at least {2 ** stages} px")
+            raise BadInput(f"{stages} ResNet stages need images of at least {2 ** stages} px")
         self.fc = nn.Linear(c * self.side * self.side, out_dim)
 
     def forward(self, x):

@@ -1,0 +1,34 @@
+"""The exit-code table: 0 success, 1 internal error, 2 bad input or refusal, 3 a failed verdict."""
+import cli
+from core.errors import EXIT_CODES, BadInput, Refused, exit_code, verdict_exit_code
+from learning.dataset import BadDataset
+from learning.run import BadRun
+from pipeline.observation import BadImage
+from scenes.rules import BadState
+
+
+def test_the_table():
+    assert EXIT_CODES == {"success": 0, "internal_error": 1, "bad_input": 2, "failed_verdict": 3, "interrupted": 130}
+    assert exit_code(None) == 0 and exit_code(RuntimeError("bug")) == 1 and exit_code(KeyboardInterrupt()) == 130
+    for error in (BadInput("x"), Refused("x"), BadState("x"), BadDataset("x"), BadRun("x"), BadImage("x")):
+        assert exit_code(error) == 2, type(error)
+    assert verdict_exit_code(True) == 0 and verdict_exit_code(False) == 3
+
+
+def test_the_cli_maps_errors_through_the_table(monkeypatch, capsys):
+    def boom(args):
+        raise RuntimeError("a bug")
+    monkeypatch.setattr(cli, "cmd_tasks", boom)       # the parser binds commands when main() builds it
+    assert cli.main(["tasks"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("internal error: RuntimeError: a bug") and len(err.strip().splitlines()) == 1
+    assert cli.main(["render", "--task", "nope", "--state", "1", "--out", "x.png"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_an_execution_whose_verdict_fails_exits_3(tmp_path, capsys):
+    code = cli.main(["execute", "--task", "box_manipulation", "--start-state", "110100100", "--actions", "1-2",
+                     "--fault", "fingers-stay-open", "--no-html", "--out", str(tmp_path / "x"), "--json"])
+    import json
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 3 and doc["simulation"]["success"] is False and (tmp_path / "x" / "trajectory.json").exists()
