@@ -72,7 +72,7 @@ def cmd_collect(args) -> None:
     get_task(args.task)
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
                            different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
-                           distractors=args.distractors, seed=args.seed, size=args.size)
+                           val=args.val, distractors=args.distractors, seed=args.seed, size=args.size)
     if args.workers < 1:
         _fail("--workers must be at least 1")
     try:
@@ -121,7 +121,7 @@ def cmd_evaluate(args) -> None:
         _fail("--queries must be at least 1")
     if args.tsne and not args.tsne.lower().endswith(".png"):
         _fail(f"--tsne {args.tsne} must end in .png")
-    r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed)
+    r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed, split=args.split)
     keys = ("nodes", "edges", "h_c", "c_c", "s_c", "c_e", "pct_all", "pct_any")
     human = "  ".join(f"{k} {r[k]:.3g}" if isinstance(r[k], float) else f"{k} {r[k]}" for k in keys)
     human += f"  (noise {r['noise_share']:.0%}, refused {r['pct_refused']:.1f} %, unreachable {r['pct_unreachable']:.1f} %)"
@@ -318,6 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--pairs", type=int, default=defaults.PAIRS, help=f"training tuples ({defaults.PAIRS}, as the paper)")
     s.add_argument("--holdout", type=int, default=None,
                    help="holdout tuples (default as the paper: " + ", ".join(f"{n} {t}" for t, n in defaults.HOLDOUT.items()) + ")")
+    s.add_argument("--val", type=int, default=0,
+                   help="validation tuples, a split of their own (DIR/val): choose every setting on it, report on the holdout")
     s.add_argument("--distractors", type=int, default=0)
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--size", type=int, default=defaults.IMAGE_PX)
@@ -350,7 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("evaluate", help="the paper's clustering and planning metrics of a run on a holdout set")
     s.add_argument("--run", required=True)
-    s.add_argument("--data", required=True, help="dataset folder (its holdout/ is used) or a holdout split")
+    s.add_argument("--data", required=True, help="dataset folder (its --split is used) or one split's folder")
+    s.add_argument("--split", default="holdout", choices=("train", "val", "holdout"),
+                   help="which split of the dataset folder to measure on (holdout)")
     s.add_argument("--queries", type=int, default=defaults.QUERIES, help=f"random start/goal holdout pairs ({defaults.QUERIES}, as the paper)")
     s.add_argument("--tsne", help="FILE.png: 2-D t-SNE of the training encodings, coloured by true state")
     s.add_argument("--seed", type=int, default=0)

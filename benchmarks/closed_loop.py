@@ -1,11 +1,12 @@
 """Closed loop against open loop under injected perturbations, on the same start/goal pairs and fault seeds.
 
 For each task: `--pairs` random start/goal pairs (rendered with the hardest
-variation), each planned twice on the shipped default — open loop (the first
-plan executed blindly) and closed loop (re-observe, replan) — with
+variation as plain PNGs without text chunks; the task is not named), each
+planned twice on the shipped default — open loop (the first plan executed
+blindly) and closed loop (re-observe, replan) — with
 `--perturb` (someone moves an object after an action, at most
 `--perturb-max` times) and `--slip`, seeded per pair so both modes face the
-same first faults.  Success = the simulated end state is the true goal.
+same first faults.  Success = the simulated end state is the true goal (the scorer's truth).
 
     .venv/bin/python benchmarks/closed_loop.py [--tasks ...] [--pairs 50] [--perturb 0.3] [--slip 0] [--seed 2000]
 """
@@ -60,16 +61,18 @@ def main() -> int:
                     for mode in ("open", "closed"):
                         t = time.perf_counter()
                         faults = Disturbances(args.perturb, args.perturb_max, args.slip)
-                        docs[mode] = plan(str(s_png), str(g_png), task=task, out=tmp / mode, html=False,
+                        docs[mode] = plan(str(s_png), str(g_png), out=tmp / mode, html=False,
                                           seed=args.seed + k, closed_loop=mode == "closed", disturbances=faults,
                                           log=lambda _: None).as_dict()
                         walls[mode] = time.perf_counter() - t
                 except PlanRefused:
                     refused += 1
                     continue
-                open_ok += docs["open"]["simulation"]["success"]
-                closed_ok += docs["closed"]["simulation"]["success"]
-                if not docs["closed"]["simulation"]["success"]:
+                # the scorer's truth: the task recognised and the simulated end is the true goal state
+                right = {m: d["task"] == task and d["simulation"]["final_state"] == states[b] for m, d in docs.items()}
+                open_ok += right["open"]
+                closed_ok += right["closed"]
+                if not right["closed"]:
                     failures.append(f"{states[a]} -> {states[b]}: {docs['closed'].get('stop_reason', '?')}")
                 perturbed += bool(docs["closed"].get("perturbations"))
                 n = docs["closed"]["replans"]

@@ -1,15 +1,17 @@
-"""`plan` over random start/goal pairs per task on the shipped defaults: success, refusals, wall time.
+"""`plan` over random start/goal pairs per task on the shipped defaults, as a user meets it.
 
 For each task: `--pairs` start/goal pairs of random distinct states rendered
 from fresh seeds with the hardest variation (random view; 5 distractors on
-the shelf).  Without simulation every pair is planned: success = the actions,
-applied to the true start by the task rules, are all legal and reach the
-true goal.  With simulation the first `--sim-pairs` are also executed:
-success = that, and the simulated execution ends in the goal state.
-Refusals: of the in-distribution pairs, and of `--junk` noise / blank /
-other-task images (each must be refused).  Prints Markdown tables.
+the shelf), written as plain PNGs (no text chunks) and planned without
+naming the task: the planner sees pixels only, and recognising the task is
+part of the figure.  The true states stay with this scorer.  The first
+`--sim-pairs` pairs are planned with simulation, the rest without.
+Success = the actions, applied to the true start by the task rules, are all
+legal and reach the true goal (with simulation also: the verdict is
+success).  Refusals: of the in-distribution pairs, and of `--junk` noise /
+blank / other-task images (each must be refused).  Prints Markdown tables.
 
-    .venv/bin/python benchmarks/plan_success.py [--tasks ...] [--pairs 100] [--sim-pairs 20] [--junk 50] [--seed 1000]
+    .venv/bin/python benchmarks/plan_success.py [--tasks ...] [--pairs 400] [--sim-pairs 100] [--junk 30] [--seed 7000]
 """
 from __future__ import annotations
 
@@ -34,9 +36,10 @@ from scenes.rules import TASKS, Action, get_task     # noqa: E402
 
 
 def render(renderer, task, state, seed, path, rng):
+    """A plain PNG of `state` from a random view: no text chunks (the planner gets pixels only)."""
     view = get_task(task).views[rng.integers(len(get_task(task).views))]
     rgb, _ = render_seeded(renderer, state, view, seed, HARDEST[task]["distractors"])
-    write_png(path, rgb, {"task": task, "state": state, "view": view})
+    write_png(path, rgb)
     return path
 
 
@@ -72,10 +75,10 @@ def junk_images(folder: Path, task: str, n: int, rng) -> list[Path]:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default=",".join(TASKS))
-    parser.add_argument("--pairs", type=int, default=100)
-    parser.add_argument("--sim-pairs", type=int, default=20)
-    parser.add_argument("--junk", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=1000)
+    parser.add_argument("--pairs", type=int, default=400)
+    parser.add_argument("--sim-pairs", type=int, default=100)
+    parser.add_argument("--junk", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=7000, help="7000 on: seeds no setting was chosen on")
     args = parser.parse_args()
     t0 = time.perf_counter()
     subprocess.run([sys.executable, str(ROOT / "cli.py"), "tasks"], capture_output=True, check=True)
@@ -86,7 +89,7 @@ def main() -> int:
         rng = np.random.default_rng(args.seed)
         states = get_task(task).states()
         renderer = Renderer(task)
-        ok = refused = sim_ok = sim_n = 0
+        ok = refused = sim_ok = sim_n = recognised = 0
         plan_s, sim_s, lengths, sim_lengths, failures = [], [], [], [], []
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)
@@ -101,26 +104,27 @@ def main() -> int:
                 simulate = k < args.sim_pairs
                 t = time.perf_counter()
                 try:
-                    doc = plan(str(s_png), str(g_png), task=task, out=tmp / "out", sim=simulate, html=False,
+                    doc = plan(str(s_png), str(g_png), out=tmp / "out", sim=simulate, html=False,
                                log=quiet).as_dict()
                 except PlanRefused as e:
                     refused += 1
                     failures.append(f"refused {states[a]} -> {states[b]}: {e}")
                     continue
                 dt = time.perf_counter() - t
-                good = reaches(task, states[a], states[b], doc["actions"])
+                recognised += doc["task"] == task
+                good = doc["task"] == task and reaches(task, states[a], states[b], doc["actions"])
                 ok += good
                 if not good:
                     failures.append(f"wrong plan {states[a]} -> {states[b]}: {doc['actions']}")
                 if simulate:
                     sim_n += 1
-                    success = good and doc["simulation"]["success"]
+                    success = good and doc["verdict"] == "success"
                     sim_ok += success
                     sim_s.append(dt)
                     sim_lengths.append(len(doc["actions"]))
                     if good and not success:
                         failures.append(f"simulation {states[a]} -> {states[b]}: "
-                                        f"{[p['why'] for p in doc['paths_tried']]}")
+                                        f"{doc['stop_reason']} {[p['why'] for p in doc['paths_tried']]}")
                 else:
                     plan_s.append(dt)
                     lengths.append(len(doc["actions"]))
@@ -129,23 +133,23 @@ def main() -> int:
             for k, path in enumerate(junk):
                 start = render(renderer, task, states[k % len(states)], 90000 + k, tmp / "js.png", rng)
                 try:
-                    plan(str(start), str(path), task=task, out=tmp / "out", sim=False, log=quiet)
+                    plan(str(start), str(path), out=tmp / "out", sim=False, log=quiet)
                 except PlanRefused:
                     junk_refused += 1
         median_len = int(np.median(lengths)) if lengths else 0
         at_median = [t for t, n in zip(plan_s, lengths) if n == median_len] or plan_s
         sim_median_len = int(np.median(sim_lengths)) if sim_lengths else 0
         sim_at_median = [t for t, n in zip(sim_s, sim_lengths) if n == sim_median_len] or sim_s
-        rows.append((task, args.pairs, ok, refused, sim_n, sim_ok, args.junk, junk_refused, median_len,
+        rows.append((task, args.pairs, ok, refused, recognised, sim_n, sim_ok, args.junk, junk_refused, median_len,
                      float(np.median(at_median)) if at_median else float("nan"), sim_median_len,
                      float(np.median(sim_at_median)) if sim_at_median else float("nan")))
         for line in failures[:8]:
             print(f"  {task}: {line}", file=sys.stderr)
-    print("| task | pairs | plan success (rules) | refused | simulated | sim success | junk refused | "
-          "median length | s per plan, no sim | median length (sim) | s per plan with sim |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for (task, n, ok, ref, sn, sok, nj, jr, ml, ts, sml, tss) in rows:
-        print(f"| {task} | {n} | {100 * ok / n:.1f} % | {100 * ref / n:.1f} % | {sn} | "
+    print("| task | pairs | plan success (rules) | refused | task recognised (of planned) | simulated | sim success | "
+          "junk refused | median length | s per plan, no sim | median length (sim) | s per plan with sim |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (task, n, ok, ref, rec, sn, sok, nj, jr, ml, ts, sml, tss) in rows:
+        print(f"| {task} | {n} | {100 * ok / n:.1f} % | {100 * ref / n:.1f} % | {100 * rec / max(n - ref, 1):.1f} % | {sn} | "
               f"{100 * sok / max(sn, 1):.1f} % | {100 * jr / max(nj, 1):.0f} % | {ml} | {ts:.2f} | {sml} | {tss:.1f} |")
     print(f"\nprocess start-up (`cli.py tasks`): {startup:.2f} s")
     return 0

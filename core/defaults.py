@@ -12,6 +12,7 @@ HOLDOUT = {"box_manipulation": 334, "box_stacking": 500, "shelf_arrangement": 25
 COLLECT_WORKERS = 2             # rendering processes, each with its own Drake world
 P_ACTION = 0.52                 # share of action pairs (the paper: ~1300 of 2500)
 HOLDOUT_SEED_OFFSET = 1_000_003  # the holdout's episode seed is the dataset seed plus this
+VAL_SEED_OFFSET = 2_000_029      # and the validation split's this
 
 # -- training: name -> (our default, the paper's value, what it is) -------------------
 TRAINING = {

@@ -24,13 +24,13 @@ import numpy as np
 
 from core import defaults
 from core.errors import BadInput
-from core.defaults import HOLDOUT_SEED_OFFSET, P_ACTION
+from core.defaults import HOLDOUT_SEED_OFFSET, P_ACTION, VAL_SEED_OFFSET
 from scenes.files import atomic_write_json
 from scenes.observe import FACTORS_OF_VARIATION
 from scenes.rules import get_task
 
 DATASET_VERSION = 1
-SPLITS = ("train", "holdout")
+SPLITS = ("train", "val", "holdout")     # val: where settings are chosen; holdout: where figures are measured
 
 
 class DatasetExists(BadInput):
@@ -44,6 +44,7 @@ class CollectConfig:
     different_views: bool = False
     pairs: int = defaults.PAIRS
     holdout: int | None = None     # None: the task's default (core.defaults.HOLDOUT)
+    val: int = 0                   # validation tuples (a split of its own seed: every choice is made on it)
     distractors: int = 0
     seed: int = 0
     size: int = defaults.IMAGE_PX
@@ -52,12 +53,15 @@ class CollectConfig:
         if self.holdout is None:
             object.__setattr__(self, "holdout", defaults.HOLDOUT.get(self.task, 0))
 
+    def tuples(self, split: str) -> int:
+        return {"train": self.pairs, "val": self.val, "holdout": self.holdout}[split]
+
     def identity(self, split: str) -> dict:
         """What must match for `--resume` to continue a split."""
         d = asdict(self)
         d["views"] = list(self.views)
-        d["tuples"] = self.pairs if split == "train" else self.holdout
-        d.pop("pairs"), d.pop("holdout")
+        d["tuples"] = self.tuples(split)
+        d.pop("pairs"), d.pop("holdout"), d.pop("val")
         d["seed"] = split_seed(self.seed, split)
         return d
 
@@ -75,7 +79,8 @@ class Observation:
 
 
 def split_seed(seed: int, split: str) -> int:
-    return seed if split == "train" else seed + HOLDOUT_SEED_OFFSET
+    """Each split its own episode: the holdout's seed as it always was, the validation split's another."""
+    return {"train": seed, "holdout": seed + HOLDOUT_SEED_OFFSET, "val": seed + VAL_SEED_OFFSET}[split]
 
 
 def validate(config: CollectConfig) -> None:
@@ -89,8 +94,8 @@ def validate(config: CollectConfig) -> None:
         raise BadInput("the views list one view twice")
     if config.different_views and len(config.views) < 2:
         raise BadInput("different views within a tuple need at least two views")
-    if config.pairs < 1 or config.holdout < 0:
-        raise BadInput("a dataset needs at least 1 training tuple and 0 or more holdout tuples")
+    if config.pairs < 1 or config.holdout < 0 or config.val < 0:
+        raise BadInput("a dataset needs at least 1 training tuple and 0 or more validation and holdout tuples")
     if config.distractors < 0:
         raise BadInput("the number of distractors must be 0 or more")
     if config.distractors and config.task != "shelf_arrangement":
@@ -263,7 +268,7 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
         _init_worker(config.task, False)
     try:
         for split in SPLITS:
-            n = config.pairs if split == "train" else config.holdout
+            n = config.tuples(split)
             if n == 0:
                 continue
             split_dir = out / split

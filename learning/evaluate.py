@@ -11,7 +11,9 @@ from learning.metrics import (clustering_scores, edge_correctness, load_states, 
 from learning.run import BadRun, load_run
 
 
-def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0) -> dict:
+def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0,
+                 split: str = "holdout") -> dict:
+    """The paper's metrics of a run on one split: `data` is the dataset folder (its `split` is taken) or a split."""
     from learning.roadmap import Roadmap
     run_path = Path(run)
     model, config = load_run(run_path)
@@ -19,19 +21,23 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
         raise BadRun(f"run {run} has no roadmap (roadmap.json / roadmap.npz); train it again")
     roadmap = Roadmap.load(run_path)
     data_path = Path(data)
-    hold_dir = data_path / "holdout" if (data_path / "holdout").exists() else data_path
+    hold_dir = data_path / split if (data_path / split).exists() else data_path
     hold = load_pairs(hold_dir)
     task = config.get("task")
     if hold.meta.get("task") != task:
-        raise BadDataset(f"the holdout set {hold_dir} is of task {hold.meta.get('task')}, the run of {task}")
+        raise BadDataset(f"the {split} set {hold_dir} is of task {hold.meta.get('task')}, the run of {task}")
     train_dir = Path(config["data"])
     enc = np.load(run_path / "encodings.npz", allow_pickle=False)
     train_states_by_path = load_states(train_dir)
     train_states = [train_states_by_path[p] for p in enc["images"]]
     scores = clustering_scores(enc["z"], roadmap.labels, train_states, roadmap.metric)
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
+    from learning.nodes import load_nodes
+    believed = [n["believed_state"] for n in load_nodes(run_path)]     # inferred without labels (nodes.json)
     scores.update({"nodes": roadmap.n_nodes, "edges": roadmap.n_edges,
-                   "c_e": edge_correctness(roadmap, truth, task)})
+                   "c_e": edge_correctness(roadmap, truth, task),
+                   "nodes_determined": sum(b is not None for b in believed),
+                   "nodes_determined_correct": sum(b is not None and b == s for b, s in zip(believed, truth))})
     from learning.models.encode import encode
     z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
     hold_states_by_path = load_states(hold_dir)

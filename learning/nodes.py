@@ -1,16 +1,16 @@
 """What each roadmap node looks like and which state the robot believes it is: `RUN/nodes.json` + `RUN/nodes/`.
 
-Written into the run folder with the roadmap (`learning.run.write_run`), so a run folder is enough to plan,
-draw storyboards and set up a simulation without its dataset.  The
-believed state of a node is the state most of its members were recorded in
-by the collecting robot's log; the roadmap search never reads it — it only
-seeds a simulation when the start image carries no state, and labels
-reports.  The representative image of a node is the member nearest its centre.
+Written into the run folder with the roadmap (`learning.run.write_run`), so a
+run folder is enough to plan, draw storyboards and set up a simulation
+without its dataset.  The believed state of a node is inferred from the
+robot's action records and the task rules alone (`learning.node_states`):
+no state label is read; a node the evidence does not settle is marked
+undetermined (`believed_state` null).  The representative image of a node
+is the member nearest its centre.
 """
 from __future__ import annotations
 
 import json
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -48,31 +48,29 @@ def write_appearance(folder: Path, train_dir: Path, images: list[str], seed: int
     np.savez_compressed(Path(folder) / "appearance.npz", signatures=np.stack(sigs).astype(np.float16))
 
 
-def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path) -> dict:
-    """FOLDER/nodes.json (believed state, members, share agreeing, representative) and one thumbnail a node.
+def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path, task: str) -> dict:
+    """FOLDER/nodes.json (believed state or null, members, representative) and one thumbnail a node.
 
     Called by `learning.run.write_run` inside the run's atomic write.
     """
     import cv2
-    from learning.metrics import load_states
+    from learning.node_states import infer_node_states
     from learning.roadmap import distances
     folder, train_dir = Path(folder), Path(train_dir)
     images = [str(p) for p in encodings["images"]]
-    states = load_states(train_dir)
+    believed = infer_node_states(roadmap.n_nodes, roadmap.edges, task)
     (folder / "nodes").mkdir(exist_ok=True)
     nodes = []
     for k in range(roadmap.n_nodes):
         members = np.flatnonzero(roadmap.labels == k)
-        votes = Counter(states[images[i]] for i in members)
-        state, count = votes.most_common(1)[0]
         d = distances(encodings["z"][members], roadmap.centers[k:k + 1], roadmap.metric)[:, 0]
         rep = images[int(members[int(d.argmin())])]
         bgr = cv2.imread(str(train_dir / rep), cv2.IMREAD_COLOR)
         thumb = cv2.resize(bgr, (THUMBNAIL_PX, THUMBNAIL_PX), interpolation=cv2.INTER_AREA)[:, :, ::-1]
         write_png(folder / "nodes" / f"{k:04d}.png", np.ascontiguousarray(thumb))
-        nodes.append({"node": k, "believed_state": state, "members": int(len(members)),
-                      "agreement": round(count / len(members), 4), "image": f"nodes/{k:04d}.png"})
-    doc = {"nodes": nodes}
+        nodes.append({"node": k, "believed_state": believed[k], "determined": believed[k] is not None,
+                      "members": int(len(members)), "image": f"nodes/{k:04d}.png"})
+    doc = {"nodes": nodes, "source": "action records and task rules (no state labels)"}
     atomic_write_json(folder / "nodes.json", doc)
     return doc
 

@@ -123,7 +123,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         (tmp / "meta.json").write_text(json.dumps(dataset_meta, indent=2) + "\n")
         np.savez(tmp / "encodings.npz", **encodings)
         roadmap.save(tmp)
-        write_nodes(tmp, roadmap, encodings, Path(data_path))
+        write_nodes(tmp, roadmap, encodings, Path(data_path), dataset_meta.get("task"))
         write_appearance(tmp, Path(data_path), [str(p) for p in encodings["images"]])
         config = {"format": RUN_FORMAT, "version": RUN_VERSION, "model": cfg.model, "task": dataset_meta.get("task"),
                   "hyperparameters": cfg.to_dict(), "model_state": model.extra_state() if hasattr(model, "extra_state") else {},

@@ -40,7 +40,7 @@ def render_pair(task: str, seed: int, out: Path) -> tuple[Path, Path, str, str]:
         view = rules.views[rng.integers(len(rules.views))]
         rgb, _ = render_seeded(renderer, state, view, seed * 2 + k + 100, HARDEST[task]["distractors"])
         path = out / f"{role}.png"
-        write_png(path, rgb, {"task": task, "state": state, "view": view, "seed": seed * 2 + k + 100})
+        write_png(path, rgb)          # pixels only, as a camera gives them: the truth stays in the demo's doc
         paths.append(path)
     return paths[0], paths[1], start, goal
 

@@ -1,4 +1,9 @@
-"""Reading a user's camera image: any size, PNG or JPEG, colour or not; one clear error when it is no image."""
+"""Reading a user's camera image: any size, PNG or JPEG, colour or not; one clear error when it is no image.
+
+Only the pixels are kept: a camera frame carries no state, so nothing that
+plans may read a PNG's text chunks (which `render` writes for scoring), the
+file name or EXIF.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -17,7 +22,6 @@ class BadImage(BadInput):
 class Observation:
     path: str
     rgb: np.ndarray                              # uint8 (H, W, 3), square
-    text: dict = field(default_factory=dict)     # PNG text chunks (task, state, view) when `render` wrote it
     notes: list = field(default_factory=list)    # conversions made, in words
 
 
@@ -33,7 +37,6 @@ def read_observation(path: str | Path, role: str) -> Observation:
     try:
         with Image.open(path) as im:
             im.load()                   # decodes now: a truncated file fails here, not later
-            text = dict(getattr(im, "text", {}) or {})
             mode = im.mode
             if mode in ("I;16", "I;16B", "I;16L", "I"):
                 a = np.asarray(im, dtype=np.float64)
@@ -58,13 +61,4 @@ def read_observation(path: str | Path, role: str) -> Observation:
         y0, x0 = (h - side) // 2, (w - side) // 2
         rgb = rgb[y0:y0 + side, x0:x0 + side]
         notes.append(f"{role} image is {w}x{h}: centre-cropped to {side}x{side}")
-    return Observation(str(path), np.ascontiguousarray(rgb), text, notes)
-
-
-def model_input(obs: Observation, size: int) -> np.ndarray:
-    """The observation resized as the training images were (INTER_AREA), uint8 (size, size, 3)."""
-    import cv2
-    if obs.rgb.shape[0] == size:
-        return obs.rgb
-    interpolation = cv2.INTER_AREA if obs.rgb.shape[0] > size else cv2.INTER_LINEAR
-    return cv2.resize(obs.rgb, (size, size), interpolation=interpolation)
+    return Observation(str(path), np.ascontiguousarray(rgb), notes)

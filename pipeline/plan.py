@@ -86,12 +86,22 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             f"({report.start_state['source']})")
         out = Path(options.out)
         out.mkdir(parents=True, exist_ok=True)
+        undetermined = [role for role in ("start", "goal") if getattr(report, f"{role}_state")["state"] is None]
+        if options.sim and undetermined:        # nothing to simulate from, or to check against
+            report.verdict = "refused"
+            report.stop_reason = (f"the {' and '.join(undetermined)} node's state is undetermined: "
+                                  f"cannot set up or check a simulation")
+            report.timings = dict(timings)
+            atomic_write_json(out / "plan.json", report.as_dict())
+            raise Refused(f"{report.stop_reason} (plan.json says so)")
         if options.sim:
+            with timings.phase("view_s"):           # which camera took the start image: the checks use it
+                view = _camera_view(run, start, report.start_state["state"], options.seed)
             with timings.phase("execute_s"):
-                episode = _closed_loop(report, run, found, start, options, repairs, log) if options.closed_loop \
+                episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
                     else _open_loop(report, run, found, options, log)
             with timings.phase("final_check_s"):
-                _verify(report, run, episode, start, options, timings)
+                _verify(report, run, episode, view, options, timings)
         with timings.phase("storyboard_s"):
             report.storyboard_file = _write_storyboard(run, report, start, goal, out)
     report.timings = dict(timings)
@@ -122,13 +132,6 @@ def _paths(run: Run, z: np.ndarray, observations, repairs):
     return found
 
 
-def _state_of(obs: Observation, task: str) -> str | None:
-    """The true state `render` wrote into a PNG of this task, if any (simulation set-up only)."""
-    if obs.text.get("task") == task and get_task(task).is_state(obs.text.get("state", "")):
-        return obs.text["state"]
-    return None
-
-
 def _report(run: Run, found, z, start: Observation, goal: Observation, repairs, options: PlanOptions,
             notes: list) -> PlanReport:
     from pipeline.closed_loop import confidence
@@ -137,10 +140,9 @@ def _report(run: Run, found, z, start: Observation, goal: Observation, repairs, 
         node, dist = run.roadmap.nearest(zk)
         observations[key] = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node])}
     believed = [n["believed_state"] for n in run.nodes]
-    states = {}
-    for role, obs, node in (("start", start, found.start_node), ("goal", goal, found.goal_node)):
-        true = _state_of(obs, run.task)
-        states[role] = {"state": true or believed[node], "source": "png" if true else f"believed ({role} node)"}
+    states = {role: {"state": believed[node], "source": f"believed ({role} node)" if believed[node] is not None
+                     else f"undetermined ({role} node {node}: the action records do not settle its state)"}
+              for role, node in (("start", found.start_node), ("goal", found.goal_node))}
     return PlanReport(
         task=run.task, run=str(run.path), start_node=found.start_node, goal_node=found.goal_node,
         start_state=states["start"], goal_state=states["goal"], paths_found=len(found.paths),
@@ -188,13 +190,12 @@ def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -
     return episode
 
 
-def _closed_loop(report: PlanReport, run: Run, found, start: Observation, options: PlanOptions, repairs,
+def _closed_loop(report: PlanReport, run: Run, found, view: str, options: PlanOptions, repairs,
                  log) -> Episode:
     """Act, observe with a fresh camera image, replan when off the plan; the failed edges kept as repairs."""
     from pipeline.closed_loop import RoadmapPolicy, save_repairs
     rng = np.random.default_rng(options.seed)
     policy = RoadmapPolicy(run.roadmap, found.start_node, found.goal_node, repairs, options.max_replans, log)
-    view = _camera_view(start, run.task)
     episode = run_episode(_executor(run, report.start_state["state"], options, log), policy, rng=rng,
                           disturbances=options.disturbances,
                           stop=StopRule(at_failure=False, max_steps=policy.step_budget(defaults.CLOSED_LOOP_STEPS)),
@@ -207,9 +208,10 @@ def _closed_loop(report: PlanReport, run: Run, found, start: Observation, option
 
 
 # -- verify ---------------------------------------------------------------------------
-def _verify(report: PlanReport, run: Run, episode: Episode | None, start: Observation, options: PlanOptions,
+def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, options: PlanOptions,
             timings: Timings) -> None:
-    """Copy the episode into the report; success: the simulated end state is the goal state."""
+    """Copy the episode into the report; success: the simulated end state is the goal node's believed state
+    and a fresh camera image of it lands in the goal node."""
     if episode is None:                 # every path was refused by the task rules
         report.verdict = "failed"
         report.stop_reason = "no path is legal from the start state"
@@ -228,15 +230,30 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, start: Observ
     for key, value in d["timings"].items():
         timings[f"execute_{key}"] = value
     if executed.final_state is not None:
-        report.final_observation = _final_check(run, executed.final_state, start, options.seed, Path(options.out),
+        report.final_observation = _final_check(run, executed.final_state, view, options.seed, Path(options.out),
                                                 report.goal_node)
-    report.verdict = "success" if reached else "failed"
+    in_goal = bool(report.final_observation and report.final_observation["in_goal_node"])
+    report.simulation["success"] = reached and in_goal
+    if reached and not in_goal:
+        report.stop_reason = "the simulated end state is the goal node's, but its camera image lands in another node"
+    report.verdict = "success" if report.simulation["success"] else "failed"
 
 
-def _camera_view(start: Observation, task: str) -> str:
-    """The checks look with the start image's view (when `render` recorded it), else the task's first."""
-    views = get_task(task).views
-    return start.text.get("view") if start.text.get("view") in views else views[0]
+VIEW_PROBES = 3             # renders a view of the start node's state, to tell which camera took the start image
+
+
+def _camera_view(run: Run, start: Observation, state: str, seed: int) -> str:
+    """Which of the task's cameras took the start image, from its pixels: the view whose renders of the
+    start node's believed state (fresh factors) look most like it.  The checks then look with it."""
+    from learning.nodes import signature, signature_distances
+    views = get_task(run.task).views
+    if len(views) == 1:
+        return views[0]
+    target = signature(start.rgb)[None, :]
+    def distance(view):
+        probes = [signature(_render(run, state, view, seed + 104729 * k)) for k in range(VIEW_PROBES)]
+        return float(signature_distances(np.stack(probes), target).min())
+    return min(views, key=distance)
 
 
 def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:
@@ -246,15 +263,14 @@ def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:
     return render_seeded(renderer, state, view, seed, run.distractors)[0]
 
 
-def _final_check(run: Run, state: str, start: Observation, seed: int, out: Path, goal_node: int) -> dict:
+def _final_check(run: Run, state: str, view: str, seed: int, out: Path, goal_node: int) -> dict:
     """Render the simulated end state as the camera would see it (fresh factors), encode, find its node."""
     from scenes.images import write_png
-    view = _camera_view(start, run.task)
     rgb = _render(run, state, view, seed + 7919)
     path = out / "final.png"
-    write_png(path, rgb, {"task": run.task, "state": state, "view": view})
+    write_png(path, rgb)
     node, dist = run.locate(rgb)
-    return {"image": str(path), "node": node, "in_goal_node": node is not None and node == goal_node,
+    return {"image": str(path), "view": view, "node": node, "in_goal_node": node is not None and node == goal_node,
             "distance": round(float(dist), 5)}
 
 

@@ -12,7 +12,7 @@ class PlanReport:
     run: str
     start_node: int
     goal_node: int
-    start_state: dict               # {"state": ..., "source": "png" | "believed (start node)"}
+    start_state: dict               # {"state": believed state or None, "source": "believed (start node)" | "undetermined ..."}
     goal_state: dict
     paths_found: int
     nodes: list                     # the chosen path's nodes (the first path until one is executed)
@@ -21,7 +21,7 @@ class PlanReport:
     support: list                   # action pairs behind each edge
     confidence: dict
     closed_loop: bool = False
-    verdict: str = "not simulated"  # "success" | "failed" | "not simulated"
+    verdict: str = "not simulated"  # "success" | "failed" | "refused" | "not simulated"
     paths_tried: list = field(default_factory=list)
     motion: list = field(default_factory=list)
     simulation: dict = field(default_factory=lambda: {"ran": False, "final_state": None, "success": False})

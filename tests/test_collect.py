@@ -143,3 +143,15 @@ def test_two_collects_never_write_one_folder(tmp_path):
     finally:
         held.close()
     assert not (out / "train").exists()
+
+
+def test_a_validation_split_is_its_own_episode_and_leaves_the_others_alone(dataset, tmp_path):
+    from dataclasses import replace
+    out = tmp_path / "with_val"
+    collect(replace(CONFIG, val=5), out, workers=1, progress=False)
+    meta = json.loads((out / "val" / "meta.json").read_text())
+    assert meta["complete"] and meta["counts"]["tuples"] == 5 and meta["split"] == "val"
+    assert _digest(out) == _digest(dataset)                   # train and holdout: byte for byte the same
+    val_images = {png.read_bytes() for png in (out / "val" / "images").glob("*.png")}
+    hold_images = {png.read_bytes() for png in (out / "holdout" / "images").glob("*.png")}
+    assert not val_images & hold_images

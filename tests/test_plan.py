@@ -59,7 +59,8 @@ def test_plan_end_to_end_executes_and_verifies_the_goal(images, tmp_path, capsys
     doc = json.loads(stdout)
     assert PLAN_KEYS <= set(doc) and doc == json.loads((out / "plan.json").read_text())
     assert doc["actions"] == [{"pick": 1, "place": 2}]
-    assert doc["start_state"] == {"state": "110100100", "source": "png"}
+    assert doc["start_state"] == {"state": "110100100", "source": "believed (start node)"}
+    assert doc["verdict"] == "success" and doc["final_observation"]["view"] == "top"
     sim = doc["simulation"]
     assert sim["ran"] and sim["success"] and sim["final_state"] == "101100100"
     assert doc["final_observation"]["in_goal_node"] is True
@@ -155,3 +156,49 @@ def test_every_shipped_default_is_small_and_complete():
         total += sum(f.stat().st_size for f in run.rglob("*") if f.is_file())
         assert json.loads((run / "config.json").read_text())["task"] == task
     assert total < 20e6
+
+
+def _png(rgb, path, text=None):
+    from scenes.images import write_png
+    write_png(path, rgb, text or {})
+    return path
+
+
+def test_plans_from_pixels_alone_false_chunks_change_nothing(images, tmp_path, capsys):
+    """A PNG's text chunks (which `render` writes for scoring) are never read: stripped, or lying about the
+    state, the view and the task, the same pixels give the same nodes, actions and verdict."""
+    from scenes.images import read_rgb
+    start, goal = read_rgb(images / "start.png"), read_rgb(images / "goal.png")
+    variants = {
+        "stripped": ({}, {}),
+        "lying": ({"task": "shelf_arrangement", "state": "000001111", "view": "side"},
+                  {"task": BM, "state": "110100100", "view": "top"}),
+    }
+    docs = {}
+    for name, (s_text, g_text) in variants.items():
+        s = _png(start, tmp_path / f"{name}_start.png", s_text)
+        g = _png(goal, tmp_path / f"{name}_goal.png", g_text)
+        code, stdout, err = _run(capsys, "plan", "--start", str(s), "--goal", str(g), "--no-html",
+                                 "--out", str(tmp_path / name), "--json")
+        assert code == 0, err
+        docs[name] = json.loads(stdout)
+    keys = ("task", "start_node", "goal_node", "nodes", "actions", "verdict", "start_state", "goal_state")
+    assert [docs["stripped"][k] for k in keys] == [docs["lying"][k] for k in keys]
+    assert docs["stripped"]["verdict"] == "success" and docs["stripped"]["actions"] == [{"pick": 1, "place": 2}]
+    assert docs["stripped"]["final_observation"]["view"] == docs["lying"]["final_observation"]["view"] == "top"
+
+
+def test_an_undetermined_node_is_refused_with_a_plan_json_saying_why(images, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(ROOT / "models" / BM, run)
+    nodes = json.loads((run / "nodes.json").read_text())
+    for n in nodes["nodes"]:
+        n["believed_state"], n["determined"] = None, False
+    (run / "nodes.json").write_text(json.dumps(nodes))
+    out = tmp_path / "p"
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--run", str(run), "--no-html", "--out", str(out))
+    lines = [line for line in err.splitlines() if line.startswith("error")]
+    assert code == 2 and len(lines) == 1 and "undetermined" in lines[0], err
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verdict"] == "refused" and "undetermined" in doc["stop_reason"] and doc["simulation"]["ran"] is False
