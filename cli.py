@@ -89,12 +89,14 @@ def cmd_train(args) -> None:
     from learning.train import train_run
     if args.model not in TABLE_ROWS:
         _fail(f"unknown model {args.model!r}; models: {', '.join(TABLE_ROWS)}")
-    for name in ("epochs", "latent_dim", "image_size", "batch_size"):
+    for name in ("epochs", "latent_dim", "image_size", "batch_size", "min_samples", "min_edge_support"):
         value = getattr(args, name)
         if value is not None and value < 1:
             _fail(f"--{name.replace('_', '-')} must be at least 1")
     if args.augment < 0:
         _fail("--augment must be 0 or more")
+    if args.radius_scale is not None and not args.radius_scale > 0:
+        _fail("--radius-scale must be above 0")
     if args.device not in ("auto", "cpu", "cuda"):
         _fail("--device must be auto, cpu or cuda")
     if args.device == "cuda":
@@ -104,7 +106,9 @@ def cmd_train(args) -> None:
     cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
                       **{k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha",
                                                        "gamma", "d_m", "tau", "warmup", "stages", "channels",
-                                                       "base_channels", "min_cluster_size") if getattr(args, k) is not None},
+                                                       "base_channels", "min_cluster_size", "min_samples",
+                                                       "cluster_selection", "min_edge_support", "radius_scale",
+                                                       "deterministic_actions") if getattr(args, k) is not None},
                       latent_relu=args.latent_relu)
     if Path(args.out).exists() and not args.force:
         _fail(f"--out {args.out} exists; pass --force to replace it")
@@ -278,6 +282,12 @@ def cmd_demo(args) -> None:
 
 
 # -- parser -------------------------------------------------------------------------
+def _on_off(value: str) -> bool:
+    if value not in ("on", "off"):
+        raise ValueError(value)
+    return value == "on"
+
+
 def _training_help(name: str) -> str:
     ours, paper, what = defaults.TRAINING[name]
     return f"{what}: {ours}" + ("" if paper is None or paper == ours else f" (paper: {paper})")
@@ -346,6 +356,12 @@ def build_parser() -> argparse.ArgumentParser:
                              ("--base-channels", "base_channels", int), ("--channels", "channels", int),
                              ("--min-cluster-size", "min_cluster_size", int)):
         g.add_argument(flag, type=kind, help=_training_help(name))
+    r = s.add_argument_group("the roadmap")
+    r.add_argument("--min-samples", type=int, help="HDBSCAN min_samples (default: = the min cluster size)")
+    r.add_argument("--cluster-selection", choices=("eom", "leaf"), help="HDBSCAN cluster_selection_method (eom)")
+    r.add_argument("--min-edge-support", type=int, help=_training_help("min_edge_support"))
+    r.add_argument("--radius-scale", type=float, help=_training_help("radius_scale"))
+    r.add_argument("--deterministic-actions", type=_on_off, metavar="on|off", help=_training_help("deterministic_actions"))
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_train)

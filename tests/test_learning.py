@@ -182,3 +182,26 @@ def test_a_run_missing_a_file_is_refused_by_name(data, tmp_path):
     (out / "nodes.json").unlink()
     with pytest.raises(BadRun, match="incomplete.*nodes.json"):
         load_run(out)
+
+
+def test_roadmap_settings_are_train_flags_and_a_choice_is_made_on_val(tmp_path):
+    import subprocess
+    import sys
+    from conftest import ROOT
+    data = tmp_path / "d"
+    collect(CollectConfig(task="box_stacking", views=("front",), pairs=40, val=12, holdout=0, seed=4, size=64), data,
+            workers=1, progress=False)
+    runs = []
+    for k, flags in enumerate((["--min-edge-support", "2", "--radius-scale", "3"], ["--deterministic-actions", "off"])):
+        run = tmp_path / f"r{k}"
+        r = _train("--data", data, "--model", "pca", "--out", run, *flags)
+        assert r.returncode == 0, r.stderr
+        runs.append(run)
+    h0 = json.loads((runs[0] / "config.json").read_text())["hyperparameters"]
+    h1 = json.loads((runs[1] / "config.json").read_text())["hyperparameters"]
+    assert (h0["min_edge_support"], h0["radius_scale"], h1["deterministic_actions"]) == (2, 3.0, False)
+    out = tmp_path / "chosen"
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "choose_on_val.py"), "--data", str(data), "--runs",
+                        *map(str, runs), "--out", str(out), "--queries", "20"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (out / "config.json").exists() and "val % any" in (tmp_path / "chosen.choice.md").read_text()
