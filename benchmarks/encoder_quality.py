@@ -21,7 +21,9 @@ sys.path.insert(0, str(ROOT))
 from learning.config import TrainConfig                                            # noqa: E402
 from learning.dataset import load_images, load_pairs, training_tuples              # noqa: E402
 from learning.metrics import load_states                                            # noqa: E402
-from learning.train import encode, fit, make_model, pick_device                    # noqa: E402
+from learning.models.encode import encode                                           # noqa: E402
+from learning.models.make import make_model                                        # noqa: E402
+from learning.train import fit, pick_device                                         # noqa: E402
 
 
 def nn_state_accuracy(z_train, train_paths, z_hold, hold_paths, data: Path) -> float:

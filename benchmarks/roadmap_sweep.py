@@ -8,7 +8,7 @@ For a trained run it prints
 Ground truth is read here for evaluation only.
 
     .venv/bin/python benchmarks/roadmap_sweep.py RUN DATA [--m 5,3,2] [--min-samples 0,1,2] [--selection eom,leaf]
-        [--worst N]
+        [--support 1,2] [--deterministic 1,0] [--radius-scale 2,2.5,3] [--split val|holdout] [--worst N]
 
 `--gap-fraction F,..` tries a refusal radius of at least F x the distance from a node to its nearest other
 node (F = 0.5: accept any image nearer its node than half-way to the next one), which does not shrink
@@ -33,7 +33,7 @@ from learning.dataset import load_images, load_pairs                            
 from learning.metrics import edge_correctness, load_states, node_states, planning_scores  # noqa: E402
 from learning.roadmap import Roadmap, distances                                        # noqa: E402
 from learning.run import load_run                                                      # noqa: E402
-from learning.train import encode                                                      # noqa: E402
+from learning.models.encode import encode                                              # noqa: E402
 
 
 def nearest_ratio(points: np.ndarray, roadmap, metric: str) -> tuple[np.ndarray, np.ndarray]:
@@ -82,17 +82,23 @@ def main():
     p.add_argument("--queries", type=int, default=1000)
     p.add_argument("--gap-fraction", default="", help="comma-separated F: radius at least F x the nearest node gap")
     p.add_argument("--worst", type=int, default=0, help="list the N holdout images farthest from their node")
+    p.add_argument("--split", default="holdout", choices=("val", "holdout"),
+                   help="the split measured on: val to choose a setting, holdout to report it (images of that split "
+                        "are called 'holdout' in the printout either way)")
+    p.add_argument("--train", help="the run's training split, for its true states (default: DATA/train, else the "
+                                   "path the run was trained from)")
     args = p.parse_args()
     run, data = Path(args.run), Path(args.data)
     model, config = load_run(run)
     task = config["task"]
     enc = np.load(run / "encodings.npz", allow_pickle=False)
     z, pairs, actions = enc["z"], enc["pairs"], enc["actions"]
-    s_train = load_states(Path(config["data"]))
+    train_dir = Path(args.train) if args.train else (data / "train" if (data / "train").exists() else Path(config["data"]))
+    s_train = load_states(train_dir)
     train_states = [s_train[q] for q in enc["images"]]
-    hold = load_pairs(data / "holdout")
+    hold = load_pairs(data / args.split)
     z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
-    s_hold = load_states(data / "holdout")
+    s_hold = load_states(data / args.split)
     hold_states = [s_hold[q] for q in hold.paths]
     metric = Roadmap.load(run).metric
     nn = distances(z_hold, z, metric).argmin(axis=1)
@@ -100,7 +106,7 @@ def main():
     print(f"{config['model']} ({metric}): holdout 1-NN state accuracy {acc:.3f} over {len(z_hold)} images, "
           f"{len(set(train_states))} train states, {len(set(hold_states))} holdout states")
     if args.worst:
-        print_worst(Roadmap.load(run), z_hold, hold, hold_states, train_states, data / "holdout", args.worst)
+        print_worst(Roadmap.load(run), z_hold, hold, hold_states, train_states, data / args.split, args.worst)
     foreign = None
     if args.foreign:
         fdir = Path(args.foreign) / "holdout" if (Path(args.foreign) / "holdout").exists() else Path(args.foreign) / "train"

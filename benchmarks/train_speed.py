@@ -56,7 +56,7 @@ def nn_accuracy(run, data):
     """Share of holdout images whose nearest training encoding shows the same state."""
     from learning.dataset import load_images, load_pairs
     from learning.run import load_run
-    from learning.train import encode
+    from learning.models.encode import encode
     model, config = load_run(run)
     hold = load_pairs(data / "holdout")
     enc = np.load(Path(run) / "encodings.npz")
@@ -67,7 +67,7 @@ def nn_accuracy(run, data):
 def encode_speed(run, data, n=500):
     from learning.dataset import load_images, load_pairs
     from learning.run import load_run
-    from learning.train import encode
+    from learning.models.encode import encode
     model, config = load_run(run)
     pairs = load_pairs(data / "train")
     pairs.paths = pairs.paths[:n]
