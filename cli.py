@@ -282,6 +282,14 @@ def cmd_demo(args) -> None:
 
 
 # -- parser -------------------------------------------------------------------------
+def _seed(value: str) -> int:
+    """A seed: a whole number from 0 (numpy's generators take no negative seeds)."""
+    seed = int(value)
+    if seed < 0:
+        raise ValueError(value)
+    return seed
+
+
 def _on_off(value: str) -> bool:
     if value not in ("on", "off"):
         raise ValueError(value)
@@ -314,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--task", required=True)
     s.add_argument("--state", required=True, help="a 0/1 string, one character a cell")
     s.add_argument("--view", help="camera (default: the task's first view)")
-    s.add_argument("--seed", type=int, default=0, help="draws every task-irrelevant factor")
+    s.add_argument("--seed", type=_seed, default=0, help="draws every task-irrelevant factor")
     s.add_argument("--distractors", type=int, default=0, help="shelf distractors that may appear (0-5)")
     s.add_argument("--size", type=int, default=defaults.IMAGE_PX, help=f"image side in pixels ({defaults.IMAGE_PX})")
     s.add_argument("--out", required=True, help="FILE.png")
@@ -331,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--val", type=int, default=0,
                    help="validation tuples, a split of their own (DIR/val): choose every setting on it, report on the holdout")
     s.add_argument("--distractors", type=int, default=0)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--size", type=int, default=defaults.IMAGE_PX)
     s.add_argument("--workers", type=int, default=defaults.COLLECT_WORKERS, help="rendering processes, each with its own Drake world")
     s.add_argument("--resume", action="store_true", help="continue a stopped collection in --out")
@@ -344,7 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--model", required=True, help="pca, ae, beta-vae, pc-ae, pc-vae, pc-siamese or ce-siamese")
     s.add_argument("--augment", type=int, default=0, help="n random dissimilar tuples per similar pair (paper: 1)")
     s.add_argument("--epochs", type=int, help=f"{_training_help('epochs_autoencoder')}; {_training_help('epochs_siamese')}")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     s.add_argument("--out", required=True, help="run folder to write")
     s.add_argument("--force", action="store_true", help="replace an existing run folder")
@@ -373,7 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="which split of the dataset folder to measure on (holdout)")
     s.add_argument("--queries", type=int, default=defaults.QUERIES, help=f"random start/goal holdout pairs ({defaults.QUERIES}, as the paper)")
     s.add_argument("--tsne", help="FILE.png: 2-D t-SNE of the training encodings, coloured by true state")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_evaluate)
 
@@ -388,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--holdout", type=int, default=None)
     s.add_argument("--epochs", type=int, default=None, help="override every model's epochs (default: each model's)")
     s.add_argument("--queries", type=int, default=defaults.QUERIES)
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--workers", type=int, default=defaults.BENCHMARK_WORKERS, help="parallel jobs without Ray, and collection workers")
     s.add_argument("--ray-address", help="an existing Ray cluster (needs pip install '.[cluster]')")
     s.add_argument("--out", default="benchmark_out")
@@ -414,14 +422,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="plan_out", help="folder for plan.json, trajectories, replay, storyboard")
     s.add_argument("--no-sim", action="store_true", help="stop after the roadmap (no lowering, no simulation)")
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
-    s.add_argument("--seed", type=int, default=0, help="seeds the camera of the checks and the injected faults")
+    s.add_argument("--seed", type=_seed, default=0, help="seeds the camera of the checks and the injected faults")
     _add_loop_flags(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_plan)
 
     s = sub.add_parser("demo", help="render a random start and goal, plan and execute on the shipped default")
     s.add_argument("--task", default="box_manipulation")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--out", default="demo_out")
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
     _add_loop_flags(s)
@@ -435,7 +443,10 @@ def _interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as done:              # --help (0) or a usage error, already said in one line (2)
+        return int(done.code or 0)
     import logging
     import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
     logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here

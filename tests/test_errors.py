@@ -32,3 +32,21 @@ def test_an_execution_whose_verdict_fails_exits_3(tmp_path, capsys):
     import json
     doc = json.loads(capsys.readouterr().out)
     assert code == 3 and doc["simulation"]["success"] is False and (tmp_path / "x" / "trajectory.json").exists()
+
+
+def test_a_negative_seed_is_bad_input_before_any_work(tmp_path, capsys):
+    out = tmp_path / "s.png"
+    assert cli.main(["render", "--task", "box_stacking", "--state", "111100000", "--seed", "-5", "--out", str(out)]) == 2
+    assert "--seed" in capsys.readouterr().err and not out.exists()
+
+
+def test_identical_start_and_goal_is_a_zero_action_success(tmp_path, capsys):
+    import json
+    image = tmp_path / "s.png"
+    assert cli.main(["render", "--task", "box_manipulation", "--state", "110100100", "--out", str(image)]) == 0
+    capsys.readouterr()
+    code = cli.main(["plan", "--start", str(image), "--goal", str(image), "--no-html", "--out", str(tmp_path / "p"),
+                     "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and doc["actions"] == [] and doc["verdict"] == "success"
+    assert doc["simulation"]["final_state"] == "110100100" and doc["final_observation"]["in_goal_node"]
