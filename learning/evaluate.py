@@ -26,10 +26,8 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     task = config.get("task")
     if hold.meta.get("task") != task:
         raise BadDataset(f"the {split} set {hold_dir} is of task {hold.meta.get('task')}, the run of {task}")
-    train_dir = Path(config["data"])
     enc = np.load(run_path / "encodings.npz", allow_pickle=False)
-    train_states_by_path = load_states(train_dir)
-    train_states = [train_states_by_path[p] for p in enc["images"]]
+    train_states = _training_states(Path(config["data"]), data_path / "train", enc)
     scores = clustering_scores(enc["z"], roadmap.labels, train_states, roadmap.metric)
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
     from learning.nodes import load_nodes
@@ -46,3 +44,17 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     if tsne:
         tsne_plot(enc["z"], train_states, tsne, f"{config['model']} on {task}")
     return {"run": str(run), "model": config["model"], "task": task, **scores}
+
+
+def _training_states(recorded: Path, beside: Path, enc) -> list[str]:
+    """The true state of every training image (evaluation only): from the split the run was trained on,
+    or, when that path is not on this machine, from DATA/train if that is the same split."""
+    for train_dir in (recorded, beside):
+        if not (train_dir / "pairs.jsonl").exists():
+            continue
+        states = load_states(train_dir)
+        images = [str(p) for p in enc["images"]]
+        if len(states) == len(images) and all(p in states for p in images):
+            return [states[p] for p in images]
+    raise BadDataset(f"the run's training split is not here ({recorded}) and {beside} is not it: give the dataset "
+                     f"folder the run was trained on")

@@ -117,3 +117,20 @@ def test_tsne_plot_subsamples_large_sets(tmp_path):
     from learning.metrics import tsne_plot
     tsne_plot(z, states, tmp_path / "t.png", "t", max_points=50)
     assert (tmp_path / "t.png").stat().st_size > 1000
+
+
+def test_a_run_trained_elsewhere_evaluates_on_its_dataset_folder(run, tmp_path):
+    moved = tmp_path / "moved"
+    shutil.copytree(run / "run", moved)
+    config = json.loads((moved / "config.json").read_text())
+    config["data"] = "/nowhere/it/was/trained/train"             # the path of the machine that trained it
+    (moved / "config.json").write_text(json.dumps(config))
+    r = run_cli("evaluate", "--run", moved, "--data", run / "bs", "--queries", 20, "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert 0 <= out["nodes_determined_correct"] <= out["nodes_determined"] <= out["nodes"]
+    other = tmp_path / "other"
+    collect(CollectConfig(task="box_stacking", views=("front",), pairs=5, holdout=3, seed=9, size=48), other,
+            workers=1, progress=False)
+    r = run_cli("evaluate", "--run", moved, "--data", other)
+    assert r.returncode == 2 and "training split is not here" in r.stderr
