@@ -46,8 +46,10 @@ def cmd_render(args) -> None:
     view = args.view or rules.views[0]
     if view not in rules.views:
         _fail(f"unknown view {view!r} for task {args.task}; views: {', '.join(rules.views)}")
-    if args.distractors < 0 or (args.distractors and args.task != "shelf_arrangement"):
-        _fail("--distractors must be 0 or more, and applies to shelf_arrangement only")
+    from scenes.layout import get_layout
+    kinds = len(get_layout(args.task).distractors)
+    if args.distractors < 0 or (args.distractors and args.task != "shelf_arrangement") or args.distractors > kinds:
+        _fail(f"--distractors must be 0 to {max(kinds, 5)}, and applies to shelf_arrangement only")
     if not 32 <= args.size <= 1024:
         _fail("--size must be between 32 and 1024 pixels")
     out = Path(args.out)
@@ -110,9 +112,17 @@ def cmd_train(args) -> None:
                                                        "cluster_selection", "min_edge_support", "radius_scale",
                                                        "deterministic_actions") if getattr(args, k) is not None},
                       latent_relu=args.latent_relu)
-    if Path(args.out).exists() and not args.force:
-        _fail(f"--out {args.out} exists; pass --force to replace it")
-    summary = train_run(args.data, cfg, args.out, force=args.force, progress=True)
+    from learning.run import BadRun, read_config
+    out = Path(args.out)
+    if out.is_dir() and not args.force:
+        try:
+            read_config(out)
+        except BadRun:
+            pass                        # not a run: train_run refuses it in its own words, --force or not
+        else:
+            _fail(f"--out {out} is a run folder already; pass --force to replace it")
+    summary = train_run(args.data, cfg, args.out, force=args.force, progress=True,
+                        allow_incomplete=args.allow_incomplete)
     rm = summary["roadmap"]
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
                          f"on {summary['training']} tuples ({summary['augmented']} augmented); roadmap: {rm['nodes']} "
@@ -144,6 +154,8 @@ def cmd_benchmark(args) -> None:
         _fail(f"unknown model {unknown[0]!r}; models: {', '.join(TABLE_ROWS)}")
     if args.augment < 0 or args.workers < 1 or args.queries < 1:
         _fail("--augment must be 0 or more, --workers and --queries at least 1")
+    if args.holdout is not None and args.holdout < 1:
+        _fail("--holdout must be at least 1: the table is measured on the holdout")
     out = Path(args.out)
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
                            different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
@@ -355,7 +367,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=_seed, default=0)
     s.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
     s.add_argument("--out", required=True, help="run folder to write")
-    s.add_argument("--force", action="store_true", help="replace an existing run folder")
+    s.add_argument("--force", action="store_true", help="replace an existing run folder (only a run folder)")
+    s.add_argument("--allow-incomplete", action="store_true",
+                   help="train on a dataset whose collection stopped before the end")
     g = s.add_argument_group("hyperparameters (defaults and the paper's values: core/defaults.py)")
     for flag, name, kind in (("--latent-dim", "latent_dim", int), ("--image-size", "image_size", int),
                              ("--batch-size", "batch_size", int), ("--lr", "lr", float), ("--beta", "beta", float),

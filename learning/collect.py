@@ -27,6 +27,7 @@ from core.errors import BadInput
 from core.defaults import HOLDOUT_SEED_OFFSET, P_ACTION, VAL_SEED_OFFSET
 from scenes.files import atomic_write_json
 from scenes.observe import FACTORS_OF_VARIATION
+from scenes.layout import get_layout
 from scenes.rules import get_task
 
 DATASET_VERSION = 1
@@ -100,6 +101,9 @@ def validate(config: CollectConfig) -> None:
         raise BadInput("the number of distractors must be 0 or more")
     if config.distractors and config.task != "shelf_arrangement":
         raise BadInput("distractors apply to shelf_arrangement only")
+    kinds = len(get_layout(config.task).distractors)
+    if config.distractors > kinds:
+        raise BadInput(f"the shelf has {kinds} kinds of distractor: at most {kinds}, not {config.distractors}")
     if not 32 <= config.size <= 1024:
         raise BadInput("the image size must be between 32 and 1024 pixels")
 

@@ -103,6 +103,34 @@ def repairs_path(run: str | Path) -> Path:
     return run.parent / f"{run.name}.repairs.json"
 
 
+def check_run_output(out: str | Path, force: bool, inputs: tuple = ()) -> None:
+    """Refuse, before any work, an output that would destroy what this tool did not make.
+
+    An existing folder is replaced only when it is a run folder of ours and `force` is set; anything else
+    (a file, a folder of the user's, a dataset) is left untouched.  An output inside an input is refused.
+    """
+    out = Path(out)
+    for source in inputs:
+        source = Path(source).resolve()
+        target = out.resolve()
+        if target == source or source in target.parents or target in source.parents:
+            raise BadRun(f"the run folder {out} would overlap the input {source}: choose another place")
+    if not out.exists():
+        if not out.parent.exists():
+            raise BadRun(f"the folder {out.parent} for the run does not exist")
+        if not os.access(out.parent, os.W_OK):
+            raise BadRun(f"cannot write into {out.parent}")
+        return
+    if not out.is_dir():
+        raise BadRun(f"{out} exists and is a file, not a run folder: it is left as it is")
+    try:
+        read_config(out)
+    except BadRun:
+        raise BadRun(f"{out} exists and is not a run folder of ours: it is left as it is, replaced or not") from None
+    if not force:
+        raise BadRun(f"run folder {out} exists")
+
+
 def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path: str, curves: list[dict],
               encodings: dict, roadmap, force: bool = False, extra: dict | None = None) -> Path:
     """Write every file of a run under a temporary name, then rename it into place whole."""
@@ -131,8 +159,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
                   "weights_sha256": _sha256(tmp / "weights.safetensors"), **(extra or {})}
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
         if out.exists():
-            if not force:
-                raise BadRun(f"run folder {out} exists")
+            check_run_output(out, force)        # again: it may have changed while training
             old = out.parent / f".{out.name}.old-{os.getpid()}"
             os.replace(out, old)
             os.replace(tmp, out)

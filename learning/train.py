@@ -91,17 +91,24 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     return curves
 
 
-def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progress: bool = True) -> dict:
+def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progress: bool = True,
+              allow_incomplete: bool = False) -> dict:
     """Dataset folder -> trained model -> complete run folder.  Returns a summary."""
     from pathlib import Path
 
     from learning.dataset import load_images, load_pairs, resolve_split, training_tuples
-    from learning.run import BadRun, write_run
-    if Path(out).exists() and not force:
-        raise BadRun(f"run folder {out} exists")
+    from learning.dataset import BadDataset
+    from learning.run import check_run_output, write_run
+    cfg.check()
     split = resolve_split(data)
+    check_run_output(out, force, inputs=(split.parent if split.name == "train" else split, split))
     pairs = load_pairs(split)
+    if not pairs.meta.get("complete", False) and not allow_incomplete:
+        planned = pairs.meta.get("identity", {}).get("tuples", "?")
+        raise BadDataset(f"dataset {split} is incomplete ({len(pairs.pairs)} of {planned} tuples: its collection "
+                         f"stopped); resume the collection, or train on it knowingly")
     cfg = cfg.resolved(pairs.meta.get("task", ""))
+    cfg.check()
     device = pick_device(cfg.device)
     t0 = time.perf_counter()
     images = load_images(pairs, cfg.image_size, progress=progress)

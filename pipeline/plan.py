@@ -64,6 +64,7 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
     """
     options = options or PlanOptions(**settings)
     options.check()
+    _check_output(Path(options.out))
     log = log or (lambda text: print(text, file=sys.stderr))
     timings, notes = Timings(), []
     with timings.phase("total_s"):
@@ -86,6 +87,7 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             f"({report.start_state['source']})")
         out = Path(options.out)
         out.mkdir(parents=True, exist_ok=True)
+        _clear_previous_plan(out)
         undetermined = [role for role in ("start", "goal") if getattr(report, f"{role}_state")["state"] is None]
         if options.sim and undetermined:        # nothing to simulate from, or to check against
             report.verdict = "refused"
@@ -107,6 +109,33 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
     report.timings = dict(timings)
     atomic_write_json(out / "plan.json", report.as_dict())
     return report
+
+
+# -- the output folder ----------------------------------------------------------------
+PLAN_FILES = ("plan.json", "trajectory.json", "trajectory.csv", "replay.html", "final.png", "storyboard.png")
+
+
+def _check_output(out: Path) -> None:
+    """Before any work: the output folder must be a folder we can write (or be creatable)."""
+    import os
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"output {out} exists and is not a folder")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise BadInput(f"cannot write the output folder {out} (no write permission in {parent})")
+    stale = [name for name in PLAN_FILES[1:] if (out / name).exists()]
+    if stale and not (out / "plan.json").exists():
+        raise BadInput(f"output folder {out} holds {', '.join(stale)} but no plan.json: files that are not a "
+                       f"plan's of ours are left as they are; choose another folder")
+
+
+def _clear_previous_plan(out: Path) -> None:
+    """A plan folder holds one plan's files: a previous plan's (recognised by its plan.json) go first."""
+    if (out / "plan.json").exists():
+        for name in PLAN_FILES:
+            (out / name).unlink(missing_ok=True)
 
 
 # -- locate and search ----------------------------------------------------------------

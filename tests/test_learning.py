@@ -205,3 +205,42 @@ def test_roadmap_settings_are_train_flags_and_a_choice_is_made_on_val(tmp_path):
                         *map(str, runs), "--out", str(out), "--queries", "20"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert (out / "config.json").exists() and "val % any" in (tmp_path / "chosen.choice.md").read_text()
+
+
+def test_train_never_deletes_what_it_did_not_make(data, tmp_path):
+    mine = tmp_path / "my_folder"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("years of work")
+    afile = tmp_path / "notes.txt"
+    afile.write_text("keep me")
+    before = sorted(p.name for p in (data / "train").iterdir())
+    for out, words in ((mine, "not a run folder of ours"), (afile, "is a file"), (data, "overlap"),
+                       (data / "train" / "run", "overlap")):
+        r = _train("--data", data, "--model", "pca", "--out", out, "--force")
+        assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (out, r.stderr)
+    assert (mine / "thesis.tex").read_text() == "years of work" and afile.read_text() == "keep me"
+    assert sorted(p.name for p in (data / "train").iterdir()) == before
+
+
+@pytest.mark.parametrize("flags,words", [
+    (["--lr", "-1"], "learning rate"), (["--lr", "nan"], "learning rate"), (["--image-size", "7"], "at least 16"),
+    (["--tau", "0"], "temperature"), (["--min-cluster-size", "0"], "cluster size"),
+    (["--warmup", "2"], "warm-up"), (["--radius-scale", "0"], "--radius-scale"),
+])
+def test_unusable_training_settings_are_refused_before_any_work(data, tmp_path, flags, words):
+    out = tmp_path / "run"
+    r = _train("--data", data, "--model", "pc-siamese", "--out", out, *flags)
+    assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not out.exists()
+
+
+def test_an_interrupted_dataset_is_refused_unless_asked(data, tmp_path):
+    partial = tmp_path / "partial"
+    shutil.copytree(data, partial)
+    meta = json.loads((partial / "train" / "meta.json").read_text())
+    meta["complete"] = False
+    (partial / "train" / "meta.json").write_text(json.dumps(meta))
+    r = _train("--data", partial, "--model", "pca", "--out", tmp_path / "r")
+    assert r.returncode == 2 and "incomplete" in r.stderr and not (tmp_path / "r").exists()
+    r = _train("--data", partial, "--model", "pca", "--out", tmp_path / "r", "--allow-incomplete")
+    assert r.returncode == 0, r.stderr

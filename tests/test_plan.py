@@ -202,3 +202,20 @@ def test_an_undetermined_node_is_refused_with_a_plan_json_saying_why(images, tmp
     assert code == 2 and len(lines) == 1 and "undetermined" in lines[0], err
     doc = json.loads((out / "plan.json").read_text())
     assert doc["verdict"] == "refused" and "undetermined" in doc["stop_reason"] and doc["simulation"]["ran"] is False
+
+
+def test_a_reused_output_folder_holds_only_the_new_plan(images, tmp_path, capsys):
+    out = tmp_path / "p"
+    args = ["plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"), "--out", str(out)]
+    assert _run(capsys, *args, "--no-html")[0] == 0
+    assert (out / "trajectory.json").exists() and (out / "final.png").exists()
+    code, stdout, err = _run(capsys, *args, "--no-sim", "--json")
+    assert code == 0, err
+    assert not (out / "trajectory.json").exists() and not (out / "final.png").exists()
+    assert json.loads((out / "plan.json").read_text())["verdict"] == "not simulated"
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "storyboard.png").write_bytes(b"someone else's")
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--no-sim", "--out", str(foreign))
+    assert code == 2 and "left as they are" in err and (foreign / "storyboard.png").read_bytes() == b"someone else's"
