@@ -8,6 +8,7 @@
     RUN/roadmap.json, .npz   the Latent Space Roadmap built on those encodings (learning/roadmap.py)
     RUN/nodes.json, nodes/   each node's believed state and thumbnail (learning/nodes.py)
     RUN/appearance.npz       signatures of training images, to recognise the task of a picture
+    RUN/manifest.json        the SHA-256 of every other file (written last; checked on loading)
 
 The folder is written under a temporary name and renamed at the end, so a run
 folder either is complete or does not exist; any run `train` or `benchmark`
@@ -92,6 +93,34 @@ def _plot_curves(curves: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+MANIFEST = "manifest.json"
+
+
+def write_manifest(run: str | Path) -> dict:
+    """RUN/manifest.json: the SHA-256 of every file of the run, so that loading notices any change."""
+    from scenes.files import atomic_write_json
+    run = Path(run)
+    files = {str(f.relative_to(run)): _sha256(f) for f in sorted(run.rglob("*"))
+             if f.is_file() and f.name != MANIFEST and not f.name.startswith(".")}
+    doc = {"format": RUN_FORMAT, "files": files}
+    atomic_write_json(run / MANIFEST, doc)
+    return doc
+
+
+def check_manifest(run: Path) -> None:
+    """Every file the manifest lists is there and unchanged (exit 2 naming the file otherwise)."""
+    try:
+        files = json.loads((run / MANIFEST).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise BadRun(f"run {run} has no readable {MANIFEST}: it is not a whole run of ours") from None
+    for name, digest in files.items():
+        path = run / name
+        if not path.is_file():
+            raise BadRun(f"run {run} is incomplete: {name} is missing")
+        if _sha256(path) != digest:
+            raise BadRun(f"{path} does not match its SHA-256 in {MANIFEST}: the run was changed after training")
+
+
 PLANNING_FILES = ("config.json", "weights.safetensors", "meta.json", "roadmap.json", "roadmap.npz", "nodes.json",
                   "appearance.npz")
 RUN_FILES = PLANNING_FILES + ("encodings.npz", "curves.csv")
@@ -158,6 +187,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
                   "data": str(data_path), "versions": versions(), "git_revision": git_revision(),
                   "weights_sha256": _sha256(tmp / "weights.safetensors"), **(extra or {})}
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
+        write_manifest(tmp)                     # last: it covers every other file
         if out.exists():
             check_run_output(out, force)        # again: it may have changed while training
             old = out.parent / f".{out.name}.old-{os.getpid()}"
@@ -196,6 +226,7 @@ def load_run(run: str | Path):
     missing = [name for name in RUN_FILES if not (run / name).exists()]
     if missing:
         raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
+    check_manifest(run)
     weights = run / "weights.safetensors"
     if not weights.exists():
         raise BadRun(f"{run} has no weights.safetensors")

@@ -101,8 +101,8 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     from learning.run import check_run_output, write_run
     cfg.check()
     split = resolve_split(data)
+    pairs = load_pairs(split)               # first: is it a dataset at all
     check_run_output(out, force, inputs=(split.parent if split.name == "train" else split, split))
-    pairs = load_pairs(split)
     if not pairs.meta.get("complete", False) and not allow_incomplete:
         planned = pairs.meta.get("identity", {}).get("tuples", "?")
         raise BadDataset(f"dataset {split} is incomplete ({len(pairs.pairs)} of {planned} tuples: its collection "

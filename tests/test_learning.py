@@ -244,3 +244,20 @@ def test_an_interrupted_dataset_is_refused_unless_asked(data, tmp_path):
     assert r.returncode == 2 and "incomplete" in r.stderr and not (tmp_path / "r").exists()
     r = _train("--data", partial, "--model", "pca", "--out", tmp_path / "r", "--allow-incomplete")
     assert r.returncode == 0, r.stderr
+
+
+def test_every_file_of_a_run_is_checked_against_its_manifest(data, tmp_path):
+    out = tmp_path / "run"
+    train_run(str(data), _cfg("pca"), str(out), progress=False)
+    manifest = json.loads((out / "manifest.json").read_text())["files"]
+    assert {"config.json", "weights.safetensors", "roadmap.npz", "nodes.json", "appearance.npz"} <= set(manifest)
+    load_run(out)
+    arrays = dict(np.load(out / "roadmap.npz"))
+    arrays["radius"] = arrays["radius"] * 100 + 1e3      # an edited roadmap would accept any image
+    arrays["labels"] = np.zeros_like(arrays["labels"])
+    np.savez(out / "roadmap.npz", **arrays)
+    with pytest.raises(BadRun, match="roadmap.npz does not match its SHA-256"):
+        load_run(out)
+    (out / "manifest.json").unlink()
+    with pytest.raises(BadRun, match="manifest"):
+        load_run(out)

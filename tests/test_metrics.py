@@ -125,6 +125,8 @@ def test_a_run_trained_elsewhere_evaluates_on_its_dataset_folder(run, tmp_path):
     config = json.loads((moved / "config.json").read_text())
     config["data"] = "/nowhere/it/was/trained/train"             # the path of the machine that trained it
     (moved / "config.json").write_text(json.dumps(config))
+    from learning.run import write_manifest
+    write_manifest(moved)
     r = run_cli("evaluate", "--run", moved, "--data", run / "bs", "--queries", 20, "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)

@@ -131,6 +131,11 @@ def test_a_run_folder_that_is_not_ours_and_an_unreachable_goal(images, tmp_path,
     (cut / "roadmap.json").write_text(json.dumps(roadmap))
     code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
                         "--run", str(cut), "--no-sim", "--out", str(tmp_path / "p"))
+    assert code == 2 and "roadmap.json does not match its SHA-256" in err, err     # an edited run is refused
+    from learning.run import write_manifest
+    write_manifest(cut)                                                           # ... unless re-signed
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--run", str(cut), "--no-sim", "--out", str(tmp_path / "p"))
     assert code == 2 and "not reachable" in err, err
 
 
@@ -195,6 +200,8 @@ def test_an_undetermined_node_is_refused_with_a_plan_json_saying_why(images, tmp
     for n in nodes["nodes"]:
         n["believed_state"], n["determined"] = None, False
     (run / "nodes.json").write_text(json.dumps(nodes))
+    from learning.run import write_manifest
+    write_manifest(run)
     out = tmp_path / "p"
     code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
                         "--run", str(run), "--no-html", "--out", str(out))
