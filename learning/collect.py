@@ -158,13 +158,22 @@ def _render_one(job) -> tuple[int, bool, int]:
     from scenes.observe import sample_factors
     obs, out_dir, task, distractors, size = job
     path = Path(out_dir) / obs.path
-    rendered = not path.exists()     # written atomically: an existing file is complete
+    rendered = not _image_whole(path, size)   # written atomically, but a user may delete or truncate one
     if rendered:
         factors = sample_factors(task, obs.state, obs.view, np.random.default_rng(obs.seed), distractors)
         rgb = _RENDERER.render(obs.state, factors, size)
         write_png(path, rgb, {"task": task, "state": obs.state, "view": obs.view, "seed": obs.seed,
                               "distractors": distractors})
     return obs.index, rendered, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def _image_whole(path: Path, size: int) -> bool:
+    """Whether an image on disk decodes to the dataset's size (a resume re-renders what does not)."""
+    if not path.exists():
+        return False
+    import cv2
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    return image is not None and image.shape[:2] == (size, size)
 
 
 # -- files --------------------------------------------------------------------------
@@ -284,9 +293,11 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
                 raise BadInput(f"{pairs_path} does not match the dataset this configuration describes; choose another output folder")
             atomic_write_json(split_dir / "meta.json", _meta(config, split, tuples[:len(done)], False))
             todo = obs[len(done):]    # image len(done) closes the first missing tuple
-            jobs = [(o, str(split_dir), config.task, config.distractors, config.size) for o in todo]
+            # On resume every earlier image is checked too (workers re-render a missing or broken one).
+            checked = obs if any((split_dir / "images").iterdir()) else todo
+            jobs = [(o, str(split_dir), config.task, config.distractors, config.size) for o in checked]
             t0 = time.perf_counter()
-            bar = tqdm(total=len(obs), initial=len(obs) - len(todo), desc=f"{config.task} {split}", unit="img",
+            bar = tqdm(total=len(obs), initial=len(obs) - len(checked), desc=f"{config.task} {split}", unit="img",
                        disable=not progress, dynamic_ncols=True)
             results = pool.imap(_render_one, jobs, chunksize=4) if pool else map(_render_one, jobs)
             n_rendered = 0

@@ -155,3 +155,14 @@ def test_a_validation_split_is_its_own_episode_and_leaves_the_others_alone(datas
     val_images = {png.read_bytes() for png in (out / "val" / "images").glob("*.png")}
     hold_images = {png.read_bytes() for png in (out / "holdout" / "images").glob("*.png")}
     assert not val_images & hold_images
+
+
+def test_resume_rerenders_a_deleted_or_truncated_image(dataset, tmp_path):
+    out = tmp_path / "damaged"
+    shutil.copytree(dataset, out)
+    images = out / "train" / "images"
+    (images / "000005.png").unlink()
+    (images / "000007.png").write_bytes((images / "000007.png").read_bytes()[:200])
+    summary = collect(CONFIG, out, workers=1, resume=True, progress=False)
+    assert summary["splits"]["train"]["images_rendered"] == 2
+    assert _digest(out) == _digest(dataset)          # byte for byte the dataset it was
