@@ -144,8 +144,11 @@ def plan_episode(config: CollectConfig, n_tuples: int, seed: int) -> tuple[list[
 _RENDERER = None
 
 
-def _init_worker(task: str, single_thread: bool) -> None:
+def _init_worker(task: str, single_thread: bool, worker_process: bool = False) -> None:
     global _RENDERER
+    if worker_process:      # Ctrl-C is the parent's to handle: it stops the pool and says one line
+        import signal
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     if single_thread:
         os.environ["LP_NUM_THREADS"] = "0"    # Mesa's llvmpipe: one core per worker process
     from scenes.observe import Renderer
@@ -276,7 +279,8 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     pool = None
     if workers > 1:
         import multiprocessing as mp
-        pool = mp.get_context("spawn").Pool(workers, _init_worker, (config.task, os.environ.get("VTP_LP_SINGLE", "1") == "1"))
+        pool = mp.get_context("spawn").Pool(workers, _init_worker,
+                                               (config.task, os.environ.get("VTP_LP_SINGLE", "1") == "1", True))
     else:
         _init_worker(config.task, False)
     try:

@@ -166,3 +166,23 @@ def test_resume_rerenders_a_deleted_or_truncated_image(dataset, tmp_path):
     summary = collect(CONFIG, out, workers=1, resume=True, progress=False)
     assert summary["splits"]["train"]["images_rendered"] == 2
     assert _digest(out) == _digest(dataset)          # byte for byte the dataset it was
+
+
+def test_ctrl_c_with_two_workers_stops_in_one_line(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from conftest import ROOT
+    out = tmp_path / "c"
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "collect", "--task", "box_stacking", "--views",
+                             "front", "--pairs", "2000", "--size", "64", "--workers", "2", "--out", str(out)],
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list((out / "train" / "images").glob("*.png"))) < 20:
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-500:]
+    assert "Traceback" not in err and err.rstrip().splitlines()[-1].split("\r")[-1] != "" and "interrupted" in err
