@@ -185,4 +185,4 @@ def test_ctrl_c_with_two_workers_stops_in_one_line(tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-500:]
-    assert "Traceback" not in err and err.rstrip().splitlines()[-1].split("\r")[-1] != "" and "interrupted" in err
+    assert "Traceback" not in err and err.count("interrupted") == 1 and "Error" not in err, err[-500:]
