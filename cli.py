@@ -47,9 +47,9 @@ def cmd_render(args) -> None:
     if view not in rules.views:
         _fail(f"unknown view {view!r} for task {args.task}; views: {', '.join(rules.views)}")
     from scenes.layout import get_layout
-    kinds = len(get_layout(args.task).distractors)
-    if args.distractors < 0 or (args.distractors and args.task != "shelf_arrangement") or args.distractors > kinds:
-        _fail(f"--distractors must be 0 to {max(kinds, 5)}, and applies to shelf_arrangement only")
+    shelf = len(get_layout("shelf_arrangement").distractors)
+    if args.distractors < 0 or args.distractors > shelf or (args.distractors and args.task != "shelf_arrangement"):
+        _fail(f"--distractors must be 0 to {shelf}, and applies to shelf_arrangement only")
     if not 32 <= args.size <= 1024:
         _fail("--size must be between 32 and 1024 pixels")
     out = Path(args.out)

@@ -8,7 +8,7 @@ import numpy as np
 from learning.dataset import BadDataset, load_images, load_pairs
 from learning.metrics import (clustering_scores, edge_correctness, load_states, node_states, planning_scores,
                               tsne_plot)
-from learning.run import BadRun, load_run
+from learning.run import load_run
 
 
 def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0,
@@ -16,9 +16,7 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     """The paper's metrics of a run on one split: `data` is the dataset folder (its `split` is taken) or a split."""
     from learning.roadmap import Roadmap
     run_path = Path(run)
-    model, config = load_run(run_path)
-    if not (run_path / "roadmap.json").exists() or not (run_path / "roadmap.npz").exists():
-        raise BadRun(f"run {run} has no roadmap (roadmap.json / roadmap.npz); train it again")
+    model, config = load_run(run_path)         # checks the run whole: roadmap, nodes, encodings, ...
     roadmap = Roadmap.load(run_path)
     data_path = Path(data)
     hold_dir = data_path / split if (data_path / split).exists() else data_path

@@ -14,8 +14,8 @@ The folder is written under a temporary name and renamed at the end, so a run
 folder either is complete or does not exist; any run `train` or `benchmark`
 makes can plan.  A run stays as it was trained: what later executions learn
 (repairs) is kept beside it, in `RUN.repairs.json`.  Loading checks the format
-marker, that every file is there and the weights' SHA-256, so a file that is
-not ours, or was changed, is refused instead of loaded.
+marker, that every file is there and each one's SHA-256 in manifest.json, so a
+file that is not ours, or was changed, is refused instead of loaded.
 """
 from __future__ import annotations
 
@@ -113,6 +113,9 @@ def check_manifest(run: Path) -> None:
         files = json.loads((run / MANIFEST).read_text())["files"]
     except (OSError, ValueError, KeyError, TypeError):
         raise BadRun(f"run {run} has no readable {MANIFEST}: it is not a whole run of ours") from None
+    unlisted = [name for name in RUN_FILES if name not in files]
+    if unlisted:
+        raise BadRun(f"run {run}: its {MANIFEST} does not cover {', '.join(unlisted)}")
     for name, digest in files.items():
         path = run / name
         if not path.is_file():
@@ -121,9 +124,8 @@ def check_manifest(run: Path) -> None:
             raise BadRun(f"{path} does not match its SHA-256 in {MANIFEST}: the run was changed after training")
 
 
-PLANNING_FILES = ("config.json", "weights.safetensors", "meta.json", "roadmap.json", "roadmap.npz", "nodes.json",
-                  "appearance.npz")
-RUN_FILES = PLANNING_FILES + ("encodings.npz", "curves.csv")
+RUN_FILES = ("config.json", "weights.safetensors", "meta.json", "roadmap.json", "roadmap.npz", "nodes.json",
+             "appearance.npz", "encodings.npz", "curves.csv")
 
 
 def repairs_path(run: str | Path) -> Path:
@@ -226,12 +228,8 @@ def load_run(run: str | Path):
     missing = [name for name in RUN_FILES if not (run / name).exists()]
     if missing:
         raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
-    check_manifest(run)
+    check_manifest(run)                         # every file, the weights included, unchanged since training
     weights = run / "weights.safetensors"
-    if not weights.exists():
-        raise BadRun(f"{run} has no weights.safetensors")
-    if _sha256(weights) != config.get("weights_sha256"):
-        raise BadRun(f"{weights} does not match its recorded SHA-256: the model file was changed or replaced")
     try:
         tensors = load_file(str(weights))
     except (SafetensorError, OSError, ValueError) as e:

@@ -250,7 +250,6 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
     goal_state = report.goal_state["state"]
     reached = executed.final_state == goal_state
     report.actions, report.motion = d["actions"], d["motion"]
-    report.simulation = {**d["simulation"], "reached_goal_state": reached, "success": reached}
     report.trajectory_file, report.html_file = d["trajectory_file"], d["html_file"]
     report.steps = [s.as_dict() for s in episode.steps]
     report.perturbations = episode.perturbations
@@ -262,7 +261,7 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
         report.final_observation = _final_check(run, executed.final_state, view, options.seed, Path(options.out),
                                                 report.goal_node)
     in_goal = bool(report.final_observation and report.final_observation["in_goal_node"])
-    report.simulation["success"] = reached and in_goal
+    report.simulation = {**d["simulation"], "reached_goal_state": reached, "success": reached and in_goal}
     if reached and not in_goal:
         report.stop_reason = "the simulated end state is the goal node's, but its camera image lands in another node"
     report.verdict = "success" if report.simulation["success"] else "failed"

@@ -19,6 +19,7 @@ import numpy as np
 from core.defaults import SLIP_OPEN_AFTER_S
 from scenes.files import atomic_write
 from scenes.rules import Action, get_task
+from tamp.episode import FixedSequence, run_episode
 from tamp.export import trajectory_document, write_trajectory
 from tamp.lower import ActionMotion, lower_action
 from tamp.scene import PlanningScene, cell_pose, poses_for_state
@@ -230,7 +231,6 @@ class Executor:
 def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | None = None, *,
             html: bool = True, faults: Faults | None = None, log=None) -> Execution:
     """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure)."""
-    from tamp.episode import FixedSequence, run_episode
     check_sequence(task, start_state, actions)
     executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
     result = run_episode(executor, FixedSequence(actions)).execution
