@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import sys
+import threading
 from pathlib import Path
 
 
@@ -19,6 +20,29 @@ from core.errors import BadInput, exit_code, verdict_exit_code
 
 def _fail(message: str) -> None:
     raise BadInput(message)
+
+
+STARTED = {     # what a command says when it is still working after STATUS_AFTER_S (its heavy imports take ~2 s)
+    "render": lambda a: f"rendering {a.task} state {a.state}",
+    "collect": lambda a: f"collecting {a.task} into {a.out}: planning the episodes, starting the renderers",
+    "train": lambda a: f"train {a.model}: checking the dataset {a.data}, loading torch",
+    "evaluate": lambda a: f"evaluate {a.run} on {a.data} ({a.split}): checking the run and the dataset",
+    "benchmark": lambda a: f"benchmark {a.task} into {a.out}: checking the settings",
+    "execute": lambda a: f"execute {a.actions} on {a.task}: building the world",
+    "plan": lambda a: "plan: reading the images and loading the model",
+    "demo": lambda a: f"demo {a.task}: rendering a start and a goal, loading the model",
+}
+STATUS_AFTER_S = 0.5    # a bad input is refused sooner, in its one line; work says what it does by then
+
+
+def _status_timer(args) -> threading.Timer:
+    """A first progress line within a second of the start, unless the command is over by then."""
+    say = STARTED.get(args.command)
+    timer = threading.Timer(STATUS_AFTER_S, lambda: print(f"{say(args)} ...", file=sys.stderr, flush=True))
+    timer.daemon = True
+    if say is not None:
+        timer.start()
+    return timer
 
 
 def _emit(args, result: dict, human: str) -> None:
@@ -39,28 +63,22 @@ def cmd_tasks(args) -> None:
 
 
 def cmd_render(args) -> None:
+    from core.files import MADE_BY
     from scenes.images import write_png
     from scenes.rules import get_task
     rules = get_task(args.task)
     rules.check_state(args.state)
     view = args.view or rules.views[0]
-    if view not in rules.views:
-        _fail(f"unknown view {view!r} for task {args.task}; views: {', '.join(rules.views)}")
-    from scenes.layout import get_layout
-    shelf = len(get_layout("shelf_arrangement").distractors)
-    if args.distractors < 0 or args.distractors > shelf or (args.distractors and args.task != "shelf_arrangement"):
-        _fail(f"--distractors must be 0 to {shelf}, and applies to shelf_arrangement only")
-    if not 32 <= args.size <= 1024:
-        _fail("--size must be between 32 and 1024 pixels")
-    out = Path(args.out)
-    if out.suffix.lower() != ".png":
-        _fail(f"--out {out} must end in .png")
-    if not out.parent.exists() or not out.parent.is_dir():
-        _fail(f"folder {out.parent} does not exist")
+    from core import checks
+    checks.one_of(view, rules.views, "view", f"view of {args.task}")
+    from scenes.layout import check_distractors
+    check_distractors(args.task, args.distractors)
+    checks.whole_between(args.size, 32, 1024, "size", "image size in pixels")
+    out = checks.output_file(args.out, (".png",), "out", "output image")
     from scenes.observe import Renderer, render_seeded
     rgb, factors = render_seeded(Renderer(args.task), args.state, view, args.seed, args.distractors, args.size)
     try:
-        write_png(out, rgb, {"task": args.task, "state": args.state, "view": view, "seed": args.seed,
+        write_png(out, rgb, {**MADE_BY, "task": args.task, "state": args.state, "view": view, "seed": args.seed,
                              "distractors": args.distractors, "factors": json.dumps(factors.to_dict())})
     except OSError as e:
         _fail(f"cannot write {out}: {e.strerror or e}")
@@ -75,8 +93,6 @@ def cmd_collect(args) -> None:
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
                            different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
                            val=args.val, distractors=args.distractors, seed=args.seed, size=args.size)
-    if args.workers < 1:
-        _fail("--workers must be at least 1")
     try:
         summary = collect(config, args.out, workers=args.workers, resume=args.resume, progress=True)
     except DatasetExists as exists:
@@ -87,42 +103,17 @@ def cmd_collect(args) -> None:
 
 
 def cmd_train(args) -> None:
-    from learning.config import TABLE_ROWS, TrainConfig
+    from learning.config import TrainConfig
     from learning.train import train_run
-    if args.model not in TABLE_ROWS:
-        _fail(f"unknown model {args.model!r}; models: {', '.join(TABLE_ROWS)}")
-    for name in ("epochs", "latent_dim", "image_size", "batch_size", "min_samples", "min_edge_support"):
-        value = getattr(args, name)
-        if value is not None and value < 1:
-            _fail(f"--{name.replace('_', '-')} must be at least 1")
-    if args.augment < 0:
-        _fail("--augment must be 0 or more")
-    if args.radius_scale is not None and not args.radius_scale > 0:
-        _fail("--radius-scale must be above 0")
-    if args.device not in ("auto", "cpu", "cuda"):
-        _fail("--device must be auto, cpu or cuda")
-    if args.device == "cuda":
-        import torch
-        if not torch.cuda.is_available():
-            _fail("--device cuda: no CUDA device here")
+    settings = {k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha", "gamma",
+                                              "d_m", "tau", "warmup", "stages", "channels", "base_channels",
+                                              "min_cluster_size", "min_samples", "cluster_selection",
+                                              "min_edge_support", "radius_scale", "deterministic_actions")
+                if getattr(args, k) is not None}
     cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
-                      **{k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha",
-                                                       "gamma", "d_m", "tau", "warmup", "stages", "channels",
-                                                       "base_channels", "min_cluster_size", "min_samples",
-                                                       "cluster_selection", "min_edge_support", "radius_scale",
-                                                       "deterministic_actions") if getattr(args, k) is not None},
-                      latent_relu=args.latent_relu)
-    from learning.run import BadRun, read_config
-    out = Path(args.out)
-    if out.is_dir() and not args.force:
-        try:
-            read_config(out)
-        except BadRun:
-            pass                        # not a run: train_run refuses it in its own words, --force or not
-        else:
-            _fail(f"--out {out} is a run folder already; pass --force to replace it")
+                      latent_relu=args.latent_relu, **settings)
     summary = train_run(args.data, cfg, args.out, force=args.force, progress=True,
-                        allow_incomplete=args.allow_incomplete)
+                        allow_incomplete=args.allow_incomplete)      # checks everything before it works
     rm = summary["roadmap"]
     _emit(args, summary, f"trained {summary['model']} for {summary['epochs']} epochs in {summary['train_seconds']:.1f} s "
                          f"on {summary['training']} tuples ({summary['augmented']} augmented); roadmap: {rm['nodes']} "
@@ -131,10 +122,6 @@ def cmd_train(args) -> None:
 
 def cmd_evaluate(args) -> None:
     from learning.evaluate import evaluate_run
-    if args.queries < 1:
-        _fail("--queries must be at least 1")
-    if args.tsne and not args.tsne.lower().endswith(".png"):
-        _fail(f"--tsne {args.tsne} must end in .png")
     r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed, split=args.split)
     keys = ("nodes", "edges", "h_c", "c_c", "s_c", "c_e", "pct_all", "pct_any")
     human = "  ".join(f"{k} {r[k]:.3g}" if isinstance(r[k], float) else f"{k} {r[k]}" for k in keys)
@@ -143,24 +130,17 @@ def cmd_evaluate(args) -> None:
 
 
 def cmd_benchmark(args) -> None:
-    from learning.benchmark import run_benchmark
-    from learning.collect import CollectConfig, collect
-    from learning.config import TABLE_ROWS
-    from scenes.rules import get_task
-    get_task(args.task)
-    models = [m.strip() for m in args.models.split(",")] if args.models else list(TABLE_ROWS)
-    unknown = [m for m in models if m not in TABLE_ROWS]
-    if unknown:
-        _fail(f"unknown model {unknown[0]!r}; models: {', '.join(TABLE_ROWS)}")
-    if args.augment < 0 or args.workers < 1 or args.queries < 1:
-        _fail("--augment must be 0 or more, --workers and --queries at least 1")
-    if args.holdout is not None and args.holdout < 1:
-        _fail("--holdout must be at least 1: the table is measured on the holdout")
-    out = Path(args.out)
+    from learning.benchmark import check_benchmark, run_benchmark, write_benchmark_manifest
+    from learning.collect import CollectConfig, collect, validate
+    models = [m.strip() for m in args.models.split(",")] if args.models else None
     config = CollectConfig(task=args.task, views=tuple(v.strip() for v in args.views.split(",") if v.strip()),
                            different_views=args.different_views, pairs=args.pairs, holdout=args.holdout,
                            distractors=args.distractors, seed=args.seed)
+    validate(config, args.workers)
+    out = Path(args.out)
+    models = check_benchmark(out, config, models, args.augment, args.queries, args.epochs, args.ray_address)
     data = out / "data"
+    write_benchmark_manifest(out)           # the folder is a benchmark's from now on: a rerun continues it
     collect(config, data, workers=args.workers, resume=data.exists(), progress=True)   # reuses a complete dataset
     result = run_benchmark(str(data), str(out), args.task, models, args.augment, args.seed, args.queries,
                            args.workers, args.ray_address, args.epochs, progress=True)
@@ -206,7 +186,7 @@ def cmd_execute(args) -> None:
     return verdict_exit_code(result.success)
 
 
-def _plan_summary(doc: dict) -> str:
+def _plan_summary(doc: dict, out) -> str:
     sim = doc["simulation"]
     actions = ", ".join(f"{a['pick']}-{a['place']}" for a in doc["actions"]) or "none (start = goal)"
     lines = [f"task {doc['task']}: nodes {doc['start_node']} -> {doc['goal_node']} via {doc['nodes']}",
@@ -230,25 +210,22 @@ def _plan_summary(doc: dict) -> str:
         lines.append("simulation: not run (--no-sim)")
     t = doc["timings"]
     lines.append("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items() if not k.startswith("execute_")))
-    lines.append(f"storyboard: {doc['storyboard_file']}; replay: {doc['html_file']}; trajectory: {doc['trajectory_file']}")
+    inside = (lambda name: str(Path(out) / name) if name else "none")      # plan.json names files in its folder
+    lines.append(f"storyboard: {inside(doc['storyboard_file'])}; replay: {inside(doc['html_file'])}; "
+                 f"trajectory: {inside(doc['trajectory_file'])}")
     lines += [f"note: {n}" for n in doc["notes"]]
     return "\n".join(lines)
 
 
 def _plan_options(args, **where):
-    """PlanOptions from the loop flags, checked here so that a message can name the flag."""
+    """PlanOptions from the loop flags (PlanOptions.check says what is wrong, the flag is added to it)."""
     from pipeline.plan import PlanOptions
     from tamp.episode import Disturbances
-    for flag, value in (("--perturb", args.perturb), ("--slip", args.slip)):
-        if not 0.0 <= value <= 1.0:
-            _fail(f"{flag} must be a probability in [0, 1], not {value}")
-    if args.closed_loop and getattr(args, "no_sim", False):
-        _fail("--closed-loop needs the simulation: it cannot be combined with --no-sim")
-    if args.perturb_max < 0 or args.max_replans < 0:
-        _fail("--perturb-max and --max-replans must be 0 or more")
-    return PlanOptions(closed_loop=args.closed_loop, max_replans=args.max_replans, save_repairs=args.save_repairs,
-                       disturbances=Disturbances(args.perturb, args.perturb_max, args.slip),
-                       html=not args.no_html, **where)
+    options = PlanOptions(closed_loop=args.closed_loop, max_replans=args.max_replans, save_repairs=args.save_repairs,
+                          disturbances=Disturbances(args.perturb, args.perturb_max, args.slip),
+                          html=not args.no_html, **where)
+    options.check()
+    return options
 
 
 def _plan_exit(doc: dict) -> int:
@@ -272,14 +249,10 @@ def _add_loop_flags(s) -> None:
 
 def cmd_plan(args) -> None:
     from pipeline.plan import plan
-    if args.task and args.run:
-        _fail("give --task or --run, not both")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out} exists and is not a folder")
     options = _plan_options(args, task=args.task, run=args.run, out=out, sim=not args.no_sim, seed=args.seed)
     doc = plan(args.start, args.goal, options).as_dict()
-    _emit(args, doc, _plan_summary(doc))
+    _emit(args, doc, _plan_summary(doc, out))
     return _plan_exit(doc)
 
 
@@ -289,7 +262,7 @@ def cmd_demo(args) -> None:
     get_task(args.task)
     doc = demo(args.task, args.seed, _plan_options(args, out=args.out))
     _emit(args, doc, f"demo: rendered {doc['demo']['start_png']} (state {doc['demo']['true_start']}) and "
-                     f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc))
+                     f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc, args.out))
     return _plan_exit(doc)
 
 
@@ -452,6 +425,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _flag_of(command: str, field: str | None) -> str | None:
+    """The command-line flag of a setting (`BadInput.field`), so that an error names what to change."""
+    if field is None:
+        return None
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
+    return next((a.option_strings[0] for a in sub._actions if a.dest == field and a.option_strings), None)
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -465,19 +447,26 @@ def main(argv: list[str] | None = None) -> int:
     import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
     logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
+    status = _status_timer(args)
     try:
         return args.func(args) or exit_code(None)
     except BadInput as e:           # bad input or a refusal, from any layer
-        print(f"error: {e}", file=sys.stderr)
+        status.cancel()
+        flag = _flag_of(args.command, e.field)
+        print(f"error: {e}" + (f" ({flag})" if flag and flag not in str(e) else ""), file=sys.stderr)
         return exit_code(e)
     except KeyboardInterrupt as e:
+        status.cancel()
         print("interrupted", file=sys.stderr)
         return exit_code(e)
     except Exception as e:  # an internal failure: one line, the traceback on request
+        status.cancel()
         if os.environ.get("VTP_DEBUG"):
             raise
         print(f"internal error: {type(e).__name__}: {e} (set VTP_DEBUG=1 for the traceback)", file=sys.stderr)
         return exit_code(e)
+    finally:
+        status.cancel()
 
 
 if __name__ == "__main__":

@@ -70,7 +70,7 @@ def rebuild_roadmap(run: Path, hyper: dict) -> None:
     """Refit the run's roadmap from its encodings with the row's roadmap settings; config.json says so."""
     import numpy as np
     from learning.roadmap import Roadmap, metric_for
-    from scenes.files import atomic_write_json
+    from core.files import atomic_write_json
     config = json.loads((run / "config.json").read_text())
     enc = np.load(run / "encodings.npz", allow_pickle=False)
     t0 = time.perf_counter()

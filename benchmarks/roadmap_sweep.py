@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from learning.dataset import load_images, load_pairs                                   # noqa: E402
 from learning.metrics import edge_correctness, load_states, node_states, planning_scores  # noqa: E402
 from learning.roadmap import Roadmap, distances                                        # noqa: E402
-from learning.run import load_run                                                      # noqa: E402
+from learning.run import load_run, training_split                                                     # noqa: E402
 from learning.models.encode import encode                                              # noqa: E402
 
 
@@ -93,7 +93,7 @@ def main():
     task = config["task"]
     enc = np.load(run / "encodings.npz", allow_pickle=False)
     z, pairs, actions = enc["z"], enc["pairs"], enc["actions"]
-    train_dir = Path(args.train) if args.train else (data / "train" if (data / "train").exists() else Path(config["data"]))
+    train_dir = Path(args.train) if args.train else (data / "train" if (data / "train").exists() else training_split(run, config))
     s_train = load_states(train_dir)
     train_states = [s_train[q] for q in enc["images"]]
     hold = load_pairs(data / args.split)

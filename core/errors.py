@@ -1,7 +1,8 @@
 """Typed errors and the one table that maps outcomes to exit codes.
 
-Library code raises these with messages in plain words (no CLI flags);
-`cli.py` turns them into one line on stderr and the exit code below.
+Library code raises these with messages in plain words (no CLI flags) and
+the name of the setting at fault; `cli.py` turns them into one line on
+stderr that names the flag too, and the exit code below.
 """
 from __future__ import annotations
 
@@ -15,7 +16,14 @@ EXIT_CODES = {
 
 
 class BadInput(ValueError):
-    """Something the user gave or asked for that cannot be used (exit 2)."""
+    """Something the user gave or asked for that cannot be used (exit 2).
+
+    `field`: the setting at fault (a config field, e.g. "lr"), so that the command line can name its flag.
+    """
+
+    def __init__(self, message: str, field: str | None = None):
+        super().__init__(message)
+        self.field = field
 
 
 class Refused(BadInput):

@@ -88,12 +88,56 @@ def tsne_figure(out: Path, models: list[str]) -> Path | None:
     return path
 
 
+def check_benchmark(out: Path, config, models: list[str] | None, augment: int, queries: int, epochs: int | None,
+                    ray_address: str | None) -> list[str]:
+    """Everything a benchmark needs, before it collects or trains: the models it will train."""
+    from core import artefacts, checks
+    models = list(models or TABLE_ROWS)
+    for model in models:
+        checks.one_of(model, TABLE_ROWS, "models", "model")
+    checks.whole_at_least(augment, 0, "augment", "augmentation")
+    checks.whole_at_least(queries, 1, "queries", "number of queries")
+    checks.whole_at_least(epochs, 1, "epochs", "epochs")
+    checks.whole_at_least(config.holdout, 1, "holdout", "number of holdout tuples (the table is measured on them)")
+    artefacts.check_output_folder(out, "benchmark", replace=True, what="benchmark folder")
+    if ray_address:
+        check_ray_address(ray_address)
+    return models
+
+
+def write_benchmark_manifest(out: Path) -> None:
+    """OUT/manifest.json of kind benchmark: its tables, figures and runs, so a rerun may continue it."""
+    from core import artefacts
+    out.mkdir(parents=True, exist_ok=True)
+    artefacts.write_manifest(out, "benchmark", [p.relative_to(out).as_posix() for p in
+                                                (out / "table.md", out / "table.csv", out / "tsne.png")])
+
+
+def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
+    """A Ray cluster address that answers, checked in one try (Ray itself retries for a minute, loudly)."""
+    import socket
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise BadInput("a Ray cluster address needs Ray: pip install '.[cluster]'", "ray_address") from None
+    if address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise BadInput(f"the Ray address {address!r} is not HOST:PORT (or ray://HOST:PORT, or auto)", "ray_address")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise BadInput(f"no Ray cluster answers at {address} ({e.strerror or e})", "ray_address") from None
+
+
 def run_benchmark(data: str, out: str, task: str, models: list[str] | None = None, augment: int = 0, seed: int = 0,
                   queries: int = 1000, workers: int = 2, ray_address: str | None = None, epochs: int | None = None,
                   progress: bool = True) -> dict:
     from tqdm import tqdm
 
-    from scenes.files import atomic_write
+    from core.files import atomic_write
     models = list(models or TABLE_ROWS)
     out_path = Path(out)
     (out_path / "runs").mkdir(parents=True, exist_ok=True)
@@ -134,5 +178,6 @@ def run_benchmark(data: str, out: str, task: str, models: list[str] | None = Non
     atomic_write(out_path / "table.md", md.encode())
     atomic_write(out_path / "table.csv", csv_text.encode())
     figure = tsne_figure(out_path, models)
+    write_benchmark_manifest(out_path)
     return {"table_md": str(out_path / "table.md"), "table_csv": str(out_path / "table.csv"),
             "tsne": str(figure) if figure else None, "rows": rows, "markdown": md}

@@ -16,22 +16,21 @@ from __future__ import annotations
 import json
 import os
 import resource
-import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from core import defaults
+from core import artefacts, defaults
 from core.errors import BadInput
 from core.defaults import HOLDOUT_SEED_OFFSET, P_ACTION, VAL_SEED_OFFSET
-from scenes.files import atomic_write_json
+from core.files import atomic_write_json
 from scenes.observe import FACTORS_OF_VARIATION
-from scenes.layout import get_layout
+from scenes.layout import check_distractors
 from scenes.rules import get_task
+from learning.dataset import SPLITS
 
 DATASET_VERSION = 1
-SPLITS = ("train", "val", "holdout")     # val: where settings are chosen; holdout: where figures are measured
 
 
 class DatasetExists(BadInput):
@@ -84,28 +83,24 @@ def split_seed(seed: int, split: str) -> int:
     return {"train": seed, "holdout": seed + HOLDOUT_SEED_OFFSET, "val": seed + VAL_SEED_OFFSET}[split]
 
 
-def validate(config: CollectConfig) -> None:
+def validate(config: CollectConfig, workers: int = 1) -> None:
+    from core import checks
     rules = get_task(config.task)
     if not config.views:
-        raise BadInput("a dataset needs at least one view")
+        raise BadInput("a dataset needs at least one view", "views")
     for view in config.views:
-        if view not in rules.views:
-            raise BadInput(f"unknown view {view!r} for task {config.task}; views: {', '.join(rules.views)}")
+        checks.one_of(view, rules.views, "views", f"view of {config.task}")
     if len(set(config.views)) != len(config.views):
-        raise BadInput("the views list one view twice")
+        raise BadInput("the views list one view twice", "views")
     if config.different_views and len(config.views) < 2:
-        raise BadInput("different views within a tuple need at least two views")
-    if config.pairs < 1 or config.holdout < 0 or config.val < 0:
-        raise BadInput("a dataset needs at least 1 training tuple and 0 or more validation and holdout tuples")
-    if config.distractors < 0:
-        raise BadInput("the number of distractors must be 0 or more")
-    if config.distractors and config.task != "shelf_arrangement":
-        raise BadInput("distractors apply to shelf_arrangement only")
-    kinds = len(get_layout(config.task).distractors)
-    if config.distractors > kinds:
-        raise BadInput(f"the shelf has {kinds} kinds of distractor: at most {kinds}, not {config.distractors}")
-    if not 32 <= config.size <= 1024:
-        raise BadInput("the image size must be between 32 and 1024 pixels")
+        raise BadInput("different views within a tuple need at least two views", "different_views")
+    checks.whole_at_least(config.pairs, 1, "pairs", "number of training tuples")
+    checks.whole_at_least(config.holdout, 0, "holdout", "number of holdout tuples")
+    checks.whole_at_least(config.val, 0, "val", "number of validation tuples")
+    checks.whole_at_least(config.seed, 0, "seed", "seed")
+    checks.whole_at_least(workers, 1, "workers", "number of workers")
+    check_distractors(config.task, config.distractors)
+    checks.whole_between(config.size, 32, 1024, "size", "image size in pixels")
 
 
 def plan_episode(config: CollectConfig, n_tuples: int, seed: int) -> tuple[list[Observation], list[dict]]:
@@ -219,15 +214,29 @@ def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
         if diff:
             raise BadInput(f"{out / split} holds a different dataset ({', '.join(f'{k}: {theirs.get(k)!r} vs {mine[k]!r}' for k in diff)}); "
                            "choose another output folder")
-    if out.exists() and not resume and any(p.name != ".collect.lock" for p in out.iterdir()):
-        raise BadInput(f"output folder {out} exists and is not empty; choose another")
-    probe_dir = out
-    while not probe_dir.exists():
-        probe_dir = probe_dir.parent
-    try:    # root passes os.access everywhere, so really try to write
-        tempfile.TemporaryDirectory(dir=probe_dir).cleanup()
-    except OSError as e:
-        raise BadInput(f"cannot write to {out}: {e.strerror or e}") from None
+    ours = any(read_meta(out / split) is not None for split in SPLITS)
+    if out.exists() and not ours and any(p.name != ".collect.lock" for p in out.iterdir()):
+        raise BadInput(f"output folder {out} exists, is not empty and holds no dataset of ours: it is left as it "
+                       f"is; choose another")
+    artefacts.check_writable(out, "output folder")
+    _check_disk_space(out, config)
+
+
+BYTES_PER_IMAGE_256 = 16_000    # a rendered 256x256 PNG is about 15 KB (BM_st: 300 MB for 20001 images)
+
+
+def _check_disk_space(out: Path, config: CollectConfig) -> None:
+    """Refuse a collection the disk cannot hold, before hours of rendering end in a full disk."""
+    import shutil
+    probe = out
+    while not probe.exists():
+        probe = probe.parent
+    images = sum(config.tuples(split) + 1 for split in SPLITS if config.tuples(split))
+    need = images * BYTES_PER_IMAGE_256 * (config.size / 256) ** 2
+    free = shutil.disk_usage(probe).free
+    if need > free:
+        raise BadInput(f"{images} images need about {need / 1e9:.1f} GB and {probe} has {free / 1e9:.1f} GB free: "
+                       f"collect fewer tuples or choose another place")
 
 
 def _lock(out: Path):
@@ -270,11 +279,12 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     import time
 
     from tqdm import tqdm
-    validate(config)
+    validate(config, workers)
     out = Path(out)
     check_output(out, config, resume)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)   # held until this process ends
+    (out / artefacts.MANIFEST).unlink(missing_ok=True)     # changing from here on: whole again at the end
     summary = {"splits": {}, "workers": workers, "peak_worker_rss_mb": 0.0}
     pool = None
     if workers > 1:
@@ -325,5 +335,6 @@ def collect(config: CollectConfig, out: str | Path, workers: int = 1, resume: bo
     if pool:
         pool.close()
         pool.join()
+    artefacts.write_manifest(out, "dataset")    # last: the dataset is whole, and loading can tell
     lock.close()
     return summary

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field, fields
 
 from core.defaults import TRAINING, training
+from core.errors import BadInput
 
 MODELS = ("pca", "ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese")
 TABLE_ROWS = ("raw",) + MODELS          # "raw": the paper's "-" row, raw observations without a model
@@ -63,41 +64,34 @@ class TrainConfig:
         return c
 
     def check(self) -> None:
-        """Refuse, before any work, settings no training can run with (plain words, no CLI flags)."""
-        import math
-        from core.errors import BadInput
-        whole = {"latent dimension": self.latent_dim, "batch size": self.batch_size, "epochs": self.epochs,
-                 "minimum cluster size": self.min_cluster_size, "minimum edge support": self.min_edge_support,
-                 "channels": self.channels, "base channels": self.base_channels}
-        for name, value in whole.items():
-            if value is not None and value < 1:
-                raise BadInput(f"the {name} must be at least 1, not {value}")
-        if self.min_cluster_size < 2:
-            raise BadInput(f"the minimum cluster size must be at least 2 (HDBSCAN), not {self.min_cluster_size}")
-        if self.image_size < 16:
-            raise BadInput(f"the input image size must be at least 16 px, not {self.image_size}")
-        if self.stages is not None and not 1 <= self.stages <= 8:
-            raise BadInput(f"the ResNet stages must be 1 to 8, not {self.stages}")
-        if self.stages is not None and 2 ** self.stages > self.image_size:
-            raise BadInput(f"{self.stages} ResNet stages need an input of at least {2 ** self.stages} px, "
-                           f"not {self.image_size}")
-        positive = {"learning rate": self.lr, "temperature": self.tau, "radius scale": self.radius_scale}
-        if self.d_m is not None:
-            positive["margin d_m"] = self.d_m
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0):
-                raise BadInput(f"the {name} must be a positive number, not {value}")
-        for name, value in {"beta": self.beta, "alpha": self.alpha, "gamma": self.gamma}.items():
-            if not (math.isfinite(value) and value >= 0):
-                raise BadInput(f"{name} must be a number of 0 or more, not {value}")
-        if not (math.isfinite(self.warmup) and 0 <= self.warmup <= 1):
-            raise BadInput(f"the warm-up share must be between 0 and 1, not {self.warmup}")
-        if self.augment < 0 or self.seed < 0:
-            raise BadInput("the augmentation and the seed must be 0 or more")
-        if self.cluster_selection not in ("eom", "leaf"):
-            raise BadInput(f"the cluster selection must be eom or leaf, not {self.cluster_selection!r}")
-        if self.min_samples is not None and self.min_samples < 1:
-            raise BadInput(f"HDBSCAN min_samples must be at least 1, not {self.min_samples}")
+        """Refuse, before any work, settings no training can run with (plain words; `field` names the flag)."""
+        from core import checks
+        checks.one_of(self.model, TABLE_ROWS, "model", "model")
+        for name, what in (("latent_dim", "latent dimension"), ("batch_size", "batch size"), ("epochs", "epochs"),
+                           ("min_edge_support", "minimum edge support"), ("channels", "channels"),
+                           ("base_channels", "base channels"), ("min_samples", "HDBSCAN min_samples")):
+            checks.whole_at_least(getattr(self, name), 1, name, what)
+        checks.whole_at_least(self.min_cluster_size, 2, "min_cluster_size", "minimum cluster size (HDBSCAN)")
+        checks.whole_at_least(self.image_size, 16, "image_size", "input image size in px")
+        checks.whole_at_least(self.augment, 0, "augment", "augmentation")
+        checks.whole_at_least(self.seed, 0, "seed", "seed")
+        if self.stages is not None:
+            checks.whole_between(self.stages, 1, 8, "stages", "number of ResNet stages")
+            if 2 ** self.stages > self.image_size:
+                raise BadInput(f"{self.stages} ResNet stages need an input of at least {2 ** self.stages} px, "
+                               f"not {self.image_size}", "image_size")
+        for name, what in (("lr", "learning rate"), ("tau", "temperature"), ("radius_scale", "radius scale"),
+                           ("d_m", "margin d_m")):
+            checks.positive(getattr(self, name), name, what)
+        for name in ("beta", "alpha", "gamma"):
+            checks.non_negative(getattr(self, name), name, name)
+        checks.between(self.warmup, 0.0, 1.0, "warmup", "warm-up share")
+        checks.one_of(self.cluster_selection, ("eom", "leaf"), "cluster_selection", "cluster selection")
+        checks.one_of(self.device, ("auto", "cpu", "cuda"), "device", "device")
+        if self.device == "cuda":
+            import torch
+            if not torch.cuda.is_available():
+                raise BadInput("no CUDA device here", "device")
 
     def to_dict(self) -> dict:
         return asdict(self)

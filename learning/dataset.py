@@ -11,10 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from core import artefacts
 from core.errors import BadInput
 
+SPLITS = ("train", "val", "holdout")     # val: where settings are chosen; holdout: where figures are measured
 
-class BadDataset(BadInput):
+
+class BadDataset(artefacts.BadArtefact):
     """A folder that is not (or not a complete) dataset; the message says why."""
 
 
@@ -28,7 +31,24 @@ class PairData:
     actions: np.ndarray     # (M, 2) int64: pick, place the robot did (-1, -1 for similar pairs)
 
 
-def load_pairs(split_dir: str | Path) -> PairData:
+def dataset_root(split_dir: Path) -> tuple[Path, str]:
+    """(the dataset folder, the split's prefix in its manifest) of a split folder DIR/SPLIT."""
+    return (split_dir.parent, f"{split_dir.name}/") if split_dir.name in SPLITS else (split_dir, "")
+
+
+def check_whole(split_dir: str | Path, allow_incomplete: bool = False) -> None:
+    """The split's files are those `collect` wrote when it finished (DIR/manifest.json), unchanged."""
+    folder, prefix = dataset_root(Path(split_dir))
+    if artefacts.kind_of(folder) == "dataset":
+        artefacts.check_manifest(folder, "dataset", required=(f"{prefix}pairs.jsonl",), prefix=prefix)
+    elif not allow_incomplete:
+        raise BadDataset(f"dataset {folder} is incomplete: it has no dataset {artefacts.MANIFEST} (its collection "
+                         f"stopped before the end, or an older version wrote it); resume the collection to finish "
+                         f"and verify it, or train on it knowingly")
+
+
+def load_pairs(split_dir: str | Path, allow_incomplete: bool = False) -> PairData:
+    """One split, after checking it is whole (`allow_incomplete`: a stopped collection's tuples so far)."""
     root = Path(split_dir)
     if not root.is_dir():
         raise BadDataset(f"dataset {root} does not exist")
@@ -57,6 +77,7 @@ def load_pairs(split_dir: str | Path) -> PairData:
         rows.append((index.setdefault(i, len(index)), index.setdefault(j, len(index)), s))
     if not rows:
         raise BadDataset(f"dataset {root} is empty: pairs.jsonl has no tuples")
+    check_whole(root, allow_incomplete)
     paths = list(index)
     missing = [p for p in paths if not (root / p).exists()]
     if missing:

@@ -8,13 +8,18 @@ import numpy as np
 from learning.dataset import BadDataset, load_images, load_pairs
 from learning.metrics import (clustering_scores, edge_correctness, load_states, node_states, planning_scores,
                               tsne_plot)
-from learning.run import load_run
+from learning.run import load_run, training_split
 
 
 def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0,
                  split: str = "holdout") -> dict:
     """The paper's metrics of a run on one split: `data` is the dataset folder (its `split` is taken) or a split."""
+    from core import checks
     from learning.roadmap import Roadmap
+    checks.whole_at_least(queries, 1, "queries", "number of queries")
+    checks.whole_at_least(seed, 0, "seed", "seed")
+    if tsne:
+        checks.output_file(tsne, (".png",), "tsne", "t-SNE image")
     run_path = Path(run)
     model, config = load_run(run_path)         # checks the run whole: roadmap, nodes, encodings, ...
     roadmap = Roadmap.load(run_path)
@@ -25,7 +30,7 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     if hold.meta.get("task") != task:
         raise BadDataset(f"the {split} set {hold_dir} is of task {hold.meta.get('task')}, the run of {task}")
     enc = np.load(run_path / "encodings.npz", allow_pickle=False)
-    train_states = _training_states(Path(config["data"]), data_path / "train", enc)
+    train_states = _training_states(training_split(run_path, config), data_path / "train", enc)
     scores = clustering_scores(enc["z"], roadmap.labels, train_states, roadmap.metric)
     truth = node_states(roadmap.labels, train_states, roadmap.n_nodes)
     from learning.nodes import load_nodes

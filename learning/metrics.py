@@ -119,5 +119,9 @@ def tsne_plot(z: np.ndarray, states: list[str], path: str | Path, title: str, se
     ax.set_xticks([])
     ax.set_yticks([])
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    from core.files import MADE_BY, atomic_write
+    import io
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100, metadata=MADE_BY)
     plt.close(fig)
+    atomic_write(path, buffer.getvalue())

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from core.defaults import APPEARANCE_IMAGES
-from scenes.files import atomic_write_json
+from core.files import atomic_write_json
 from scenes.images import write_png
 
 THUMBNAIL_PX = 128

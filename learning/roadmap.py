@@ -253,7 +253,7 @@ class Roadmap:
 
     # -- files -------------------------------------------------------------------------
     def save(self, folder: str | Path) -> None:
-        from scenes.files import atomic_write, atomic_write_json
+        from core.files import atomic_write, atomic_write_json
         import io
         folder = Path(folder)
         buffer = io.BytesIO()

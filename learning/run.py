@@ -19,7 +19,6 @@ file that is not ours, or was changed, is refused instead of loaded.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -31,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core import artefacts
 from core.errors import BadInput
 from learning.config import TrainConfig
 
@@ -38,16 +38,8 @@ RUN_FORMAT = "visual-tamp-run"
 RUN_VERSION = 1
 
 
-class BadRun(BadInput):
+class BadRun(artefacts.BadArtefact):
     """A run folder that is not ours, incomplete, or tampered with."""
-
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def versions() -> dict:
@@ -93,35 +85,9 @@ def _plot_curves(curves: list[dict], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-MANIFEST = "manifest.json"
-
-
 def write_manifest(run: str | Path) -> dict:
     """RUN/manifest.json: the SHA-256 of every file of the run, so that loading notices any change."""
-    from scenes.files import atomic_write_json
-    run = Path(run)
-    files = {str(f.relative_to(run)): _sha256(f) for f in sorted(run.rglob("*"))
-             if f.is_file() and f.name != MANIFEST and not f.name.startswith(".")}
-    doc = {"format": RUN_FORMAT, "files": files}
-    atomic_write_json(run / MANIFEST, doc)
-    return doc
-
-
-def check_manifest(run: Path) -> None:
-    """Every file the manifest lists is there and unchanged (exit 2 naming the file otherwise)."""
-    try:
-        files = json.loads((run / MANIFEST).read_text())["files"]
-    except (OSError, ValueError, KeyError, TypeError):
-        raise BadRun(f"run {run} has no readable {MANIFEST}: it is not a whole run of ours") from None
-    unlisted = [name for name in RUN_FILES if name not in files]
-    if unlisted:
-        raise BadRun(f"run {run}: its {MANIFEST} does not cover {', '.join(unlisted)}")
-    for name, digest in files.items():
-        path = run / name
-        if not path.is_file():
-            raise BadRun(f"run {run} is incomplete: {name} is missing")
-        if _sha256(path) != digest:
-            raise BadRun(f"{path} does not match its SHA-256 in {MANIFEST}: the run was changed after training")
+    return artefacts.write_manifest(run, "run")
 
 
 RUN_FILES = ("config.json", "weights.safetensors", "meta.json", "roadmap.json", "roadmap.npz", "nodes.json",
@@ -140,26 +106,7 @@ def check_run_output(out: str | Path, force: bool, inputs: tuple = ()) -> None:
     An existing folder is replaced only when it is a run folder of ours and `force` is set; anything else
     (a file, a folder of the user's, a dataset) is left untouched.  An output inside an input is refused.
     """
-    out = Path(out)
-    for source in inputs:
-        source = Path(source).resolve()
-        target = out.resolve()
-        if target == source or source in target.parents or target in source.parents:
-            raise BadRun(f"the run folder {out} would overlap the input {source}: choose another place")
-    if not out.exists():
-        if not out.parent.exists():
-            raise BadRun(f"the folder {out.parent} for the run does not exist")
-        if not os.access(out.parent, os.W_OK):
-            raise BadRun(f"cannot write into {out.parent}")
-        return
-    if not out.is_dir():
-        raise BadRun(f"{out} exists and is a file, not a run folder: it is left as it is")
-    try:
-        read_config(out)
-    except BadRun:
-        raise BadRun(f"{out} exists and is not a run folder of ours: it is left as it is, replaced or not") from None
-    if not force:
-        raise BadRun(f"run folder {out} exists")
+    artefacts.check_output_folder(out, "run", replace=force, inputs=inputs, what="run folder")
 
 
 def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path: str, curves: list[dict],
@@ -186,18 +133,12 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         write_appearance(tmp, Path(data_path), [str(p) for p in encodings["images"]])
         config = {"format": RUN_FORMAT, "version": RUN_VERSION, "model": cfg.model, "task": dataset_meta.get("task"),
                   "hyperparameters": cfg.to_dict(), "model_state": model.extra_state() if hasattr(model, "extra_state") else {},
-                  "data": str(data_path), "versions": versions(), "git_revision": git_revision(),
-                  "weights_sha256": _sha256(tmp / "weights.safetensors"), **(extra or {})}
+                  "data": os.path.relpath(Path(data_path).resolve(), out.resolve().parent / out.name), "versions": versions(), "git_revision": git_revision(),
+                  "weights_sha256": artefacts.sha256(tmp / "weights.safetensors"), **(extra or {})}
         (tmp / "config.json").write_text(json.dumps(config, indent=2) + "\n")
         write_manifest(tmp)                     # last: it covers every other file
-        if out.exists():
-            check_run_output(out, force)        # again: it may have changed while training
-            old = out.parent / f".{out.name}.old-{os.getpid()}"
-            os.replace(out, old)
-            os.replace(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out)
+        check_run_output(out, force)            # again: it may have changed while training
+        artefacts.replace_folder(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -218,6 +159,11 @@ def read_config(run: Path) -> dict:
     return config
 
 
+def training_split(run: str | Path, config: dict) -> Path:
+    """Where the run's training split was when it was trained (config.json keeps it relative to the run)."""
+    return Path(run) / config["data"]
+
+
 def load_run(run: str | Path):
     """(model, config dict) of a run folder, after checking it is ours and unchanged."""
     from safetensors import SafetensorError
@@ -228,7 +174,7 @@ def load_run(run: str | Path):
     missing = [name for name in RUN_FILES if not (run / name).exists()]
     if missing:
         raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
-    check_manifest(run)                         # every file, the weights included, unchanged since training
+    artefacts.check_manifest(run, "run", RUN_FILES)     # every file, the weights included, unchanged since training
     weights = run / "weights.safetensors"
     try:
         tensors = load_file(str(weights))

@@ -8,16 +8,16 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import torch
 
 from core.errors import BadInput
 from learning.config import TrainConfig
-from learning.models.autoencoder import mean_action_distance
-from learning.models.encode import encode, to_tensor
-from learning.models.make import make_model, seed_everything
+
+# torch and the models are imported where they are used: `train_run` checks the dataset and the output
+# folder first, so that a bad input is refused at once, not after `import torch` (~2 s).
 
 
-def pick_device(name: str) -> torch.device:
+def pick_device(name: str):
+    import torch
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name == "cuda" and not torch.cuda.is_available():
@@ -34,6 +34,7 @@ def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) ->
     run serves the plain and the augmented table (`benchmarks/family_table.py`).
     """
     from learning.dataset import training_tuples
+    from learning.models.make import make_model
     if not cfg.augment:
         return False
     model = make_model(cfg, seeded=False)
@@ -46,6 +47,10 @@ def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) ->
 
 def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device, progress: bool = True) -> list[dict]:
     """Train `model` on (i, j, s, augmented) tuples over `images`; returns one curve row per epoch."""
+    import torch
+    from learning.models.autoencoder import mean_action_distance
+    from learning.models.encode import encode, to_tensor
+    from learning.models.make import seed_everything
     from tqdm import tqdm
     seed_everything(cfg.seed)
     if model.net is None:                                      # PCA: one closed-form fit
@@ -97,18 +102,15 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     from pathlib import Path
 
     from learning.dataset import load_images, load_pairs, resolve_split, training_tuples
-    from learning.dataset import BadDataset
     from learning.run import check_run_output, write_run
     cfg.check()
     split = resolve_split(data)
-    pairs = load_pairs(split)               # first: is it a dataset at all
+    pairs = load_pairs(split, allow_incomplete)     # first: is it a whole dataset at all
     check_run_output(out, force, inputs=(split.parent if split.name == "train" else split, split))
-    if not pairs.meta.get("complete", False) and not allow_incomplete:
-        planned = pairs.meta.get("identity", {}).get("tuples", "?")
-        raise BadDataset(f"dataset {split} is incomplete ({len(pairs.pairs)} of {planned} tuples: its collection "
-                         f"stopped); resume the collection, or train on it knowingly")
     cfg = cfg.resolved(pairs.meta.get("task", ""))
     cfg.check()
+    from learning.models.encode import encode
+    from learning.models.make import make_model
     device = pick_device(cfg.device)
     t0 = time.perf_counter()
     images = load_images(pairs, cfg.image_size, progress=progress)

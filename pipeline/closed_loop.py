@@ -25,7 +25,7 @@ import numpy as np
 
 from core.defaults import MAX_REPLANS, SUPPORT_HALF
 from learning.run import BadRun, repairs_path
-from scenes.files import atomic_write_json
+from core.files import atomic_write_json
 from scenes.rules import Action
 
 

@@ -50,11 +50,17 @@ def demo(task: str = "box_manipulation", seed: int = 0, options=None, log=None) 
     seed are the demo's); plan.json's content plus what the demo rendered."""
     from dataclasses import replace
 
-    from pipeline.plan import PlanOptions, plan
+    from core import artefacts
+    from pipeline.plan import PlanOptions, check_plan_output, plan
     options = replace(options or PlanOptions(out="demo_out"), task=task, run=None, seed=seed)
+    options.check()
     out = Path(options.out)
+    check_plan_output(out)
     out.mkdir(parents=True, exist_ok=True)
+    artefacts.clear_artefact(out, "plan")
     start_png, goal_png, start, goal = render_pair(task, seed, out)
-    doc = plan(str(start_png), str(goal_png), options, log=log).as_dict()
+    rendered = (start_png.name, goal_png.name)
+    artefacts.write_manifest(out, "plan", list(rendered))      # the demo's images are this plan's files
+    doc = plan(str(start_png), str(goal_png), options, log=log, also=rendered).as_dict()
     doc["demo"] = {"start_png": str(start_png), "goal_png": str(goal_png), "true_start": start, "true_goal": goal}
     return doc

@@ -16,13 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from core import defaults
+from core import artefacts, defaults
 from core.errors import BadInput, Refused
 from learning.run import Run
 from pipeline.choose_run import choose_run, default_run, load_planning_run
 from pipeline.observation import Observation, read_observation
 from pipeline.report import PlanReport, Timings
-from scenes.files import atomic_write_json
+from core.files import atomic_write_json
 from scenes.rules import Action, get_task
 from tamp.episode import Disturbances, Episode, FixedSequence, StopRule, run_episode
 
@@ -43,29 +43,33 @@ class PlanOptions:
     save_repairs: bool = False      # keep the closed loop's failed edges beside the run
 
     def check(self) -> None:
+        from core import checks
         d = self.disturbances
-        for name, value in (("perturbation", d.perturb), ("slip", d.slip)):
-            if not 0.0 <= value <= 1.0:
-                raise BadInput(f"the {name} probability must be in [0, 1], not {value}")
+        checks.between(d.perturb, 0.0, 1.0, "perturb", "perturbation probability")
+        checks.between(d.slip, 0.0, 1.0, "slip", "slip probability")
+        checks.whole_at_least(d.perturb_max, 0, "perturb_max", "perturbation limit")
+        checks.whole_at_least(self.max_replans, 0, "max_replans", "replan limit")
+        checks.whole_at_least(self.seed, 0, "seed", "seed")
         if self.closed_loop and not self.sim:
-            raise BadInput("the closed loop needs the simulation: it cannot run without it")
-        if d.perturb_max < 0 or self.max_replans < 0:
-            raise BadInput("the perturbation and replan limits must be 0 or more")
+            raise BadInput("the closed loop needs the simulation: it cannot run without it", "closed_loop")
+        if self.task is not None and self.run is not None:
+            raise BadInput("give a task or a run, not both", "run")
 
 
 _RENDERERS: dict = {}
 
 
 def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | None = None, *, log=None,
-         **settings) -> PlanReport:
+         also: tuple = (), **settings) -> PlanReport:
     """Plan (and unless `options.sim` is False, lower, simulate and verify); plan.json's report.
 
     `settings`: PlanOptions fields, for callers that set a few (`plan(s, g, task=..., sim=False)`).
+    `also`: files in the plan folder that belong to this plan (the demo's rendered images).
     """
     options = options or PlanOptions(**settings)
     options.check()
-    _check_output(Path(options.out))
-    log = log or (lambda text: print(text, file=sys.stderr))
+    check_plan_output(Path(options.out), (start_path, goal_path), also)
+    log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     timings, notes = Timings(), []
     with timings.phase("total_s"):
         with timings.phase("read_s"):
@@ -87,16 +91,17 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             f"({report.start_state['source']})")
         out = Path(options.out)
         out.mkdir(parents=True, exist_ok=True)
-        _clear_previous_plan(out)
+        artefacts.clear_artefact(out, "plan", keep=also)    # one plan's files in a plan folder
         undetermined = [role for role in ("start", "goal") if getattr(report, f"{role}_state")["state"] is None]
         if options.sim and undetermined:        # nothing to simulate from, or to check against
             report.verdict = "refused"
             report.stop_reason = (f"the {' and '.join(undetermined)} node's state is undetermined: "
                                   f"cannot set up or check a simulation")
             report.timings = dict(timings)
-            atomic_write_json(out / "plan.json", report.as_dict())
+            write_plan(out, report, also)
             raise Refused(f"{report.stop_reason} (plan.json says so)")
         if options.sim:
+            log("setting up the simulation ...")
             with timings.phase("view_s"):           # which camera took the start image: the checks use it
                 view = _camera_view(run, start, report.start_state["state"], options.seed)
             with timings.phase("execute_s"):
@@ -107,7 +112,7 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
         with timings.phase("storyboard_s"):
             report.storyboard_file = _write_storyboard(run, report, start, goal, out)
     report.timings = dict(timings)
-    atomic_write_json(out / "plan.json", report.as_dict())
+    write_plan(out, report, also)
     return report
 
 
@@ -115,27 +120,26 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
 PLAN_FILES = ("plan.json", "trajectory.json", "trajectory.csv", "replay.html", "final.png", "storyboard.png")
 
 
-def _check_output(out: Path) -> None:
-    """Before any work: the output folder must be a folder we can write (or be creatable)."""
-    import os
-    if out.exists() and not out.is_dir():
-        raise BadInput(f"output {out} exists and is not a folder")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not os.access(parent, os.W_OK):
-        raise BadInput(f"cannot write the output folder {out} (no write permission in {parent})")
-    stale = [name for name in PLAN_FILES[1:] if (out / name).exists()]
-    if stale and not (out / "plan.json").exists():
-        raise BadInput(f"output folder {out} holds {', '.join(stale)} but no plan.json: files that are not a "
-                       f"plan's of ours are left as they are; choose another folder")
+def check_plan_output(out: Path, inputs: tuple = (), keep: tuple = ()) -> None:
+    """Before any work: `out` is new, empty or a previous plan folder (replaced), and replacing it loses no
+    input (an image given as start or goal that the previous plan wrote there; `keep` names files that stay)."""
+    artefacts.check_output_folder(out, "plan", replace=True, what="plan folder")
+    previous = artefacts.read_manifest(out) or {"files": {}}
+    for image in inputs:
+        image = Path(image).resolve()
+        if any(image == (out / name).resolve() for name in previous["files"] if name not in keep):
+            raise BadInput(f"{image} is a file of the previous plan in {out}, which this plan replaces: copy it "
+                           f"elsewhere first, or choose another --out")
 
 
-def _clear_previous_plan(out: Path) -> None:
-    """A plan folder holds one plan's files: a previous plan's (recognised by its plan.json) go first."""
-    if (out / "plan.json").exists():
-        for name in PLAN_FILES:
-            (out / name).unlink(missing_ok=True)
+def write_plan(out: Path, report: PlanReport, also: tuple = ()) -> None:
+    """plan.json, then the manifest over the plan's files: the folder holds one whole plan."""
+    for key in ("trajectory_file", "html_file", "storyboard_file"):      # names inside the plan folder
+        value = getattr(report, key)
+        if value is not None and Path(value).parent.resolve() == out.resolve():
+            setattr(report, key, Path(value).name)
+    atomic_write_json(out / "plan.json", report.as_dict())
+    artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(also))
 
 
 # -- locate and search ----------------------------------------------------------------

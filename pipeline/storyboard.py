@@ -14,7 +14,7 @@ def storyboard(panels: list[tuple[np.ndarray, str]], arrows: list[str], path: st
     """`panels`: (rgb, caption); `arrows[k]`: text between panel k and k+1.  Written atomically as PNG."""
     import io
     from PIL import Image, ImageDraw
-    from scenes.files import atomic_write
+    from core.files import atomic_write
     n = len(panels)
     per_row = min(n, 8)
     rows = (n + per_row - 1) // per_row

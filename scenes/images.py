@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.files import atomic_write
+from core.files import atomic_write
 
 
 def write_png(path: str | Path, rgb: np.ndarray, text: dict | None = None, compress_level: int = 1) -> None:

@@ -197,3 +197,13 @@ def state_from_positions(task: str, positions) -> str | None:
         return None
     n = len(LAYOUTS[task].cells)
     return "".join("1" if k in cells else "0" for k in range(n))
+
+
+def check_distractors(task: str, n) -> None:
+    """Distractors stand on the shelf only, at most one of each kind."""
+    from core import checks
+    from core.errors import BadInput
+    if task != "shelf_arrangement" and n != 0:
+        raise BadInput(f"distractors apply to shelf_arrangement only, not {task}", "distractors")
+    kinds = len(get_layout("shelf_arrangement").distractors)
+    checks.whole_between(n, 0, kinds, "distractors", f"number of distractors (the shelf has {kinds} kinds)")

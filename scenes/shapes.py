@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.layout import ObjectSpec
-from scenes.files import atomic_write
+from core.files import atomic_write
 from scenes.panda import cache_root
 
 SHAPES_VERSION = "3"

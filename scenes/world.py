@@ -15,7 +15,7 @@ import numpy as np
 
 from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
                            SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
-from scenes.files import atomic_write
+from core.files import atomic_write
 from scenes.panda import (ARM_JOINTS, FINGER_JOINTS, FINGER_OPEN, cache_root, disabled_collision_pairs, panda_urdf,
                           panda_urdf_fingers_open)
 from scenes.shapes import merged_visual, shape_parts

@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from core.defaults import SLIP_OPEN_AFTER_S
-from scenes.files import atomic_write
+from core import artefacts
+from core.files import atomic_write
 from scenes.rules import Action, get_task
 from tamp.episode import FixedSequence, run_episode
 from tamp.export import trajectory_document, write_trajectory
@@ -230,9 +231,23 @@ class Executor:
 
 def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | None = None, *,
             html: bool = True, faults: Faults | None = None, log=None) -> Execution:
-    """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure)."""
+    """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure).
+
+    `out_dir` (new, empty, or a previous execution's folder, whose files are replaced) gets the
+    trajectory, the replay and a manifest of them.
+    """
     check_sequence(task, start_state, actions)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        artefacts.check_output_folder(out_dir, "execution", replace=True, what="output folder")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        artefacts.clear_artefact(out_dir, "execution")
     executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
     result = run_episode(executor, FixedSequence(actions)).execution
     result.actions = list(actions)
+    if out_dir is not None:
+        artefacts.write_manifest(out_dir, "execution", list(EXECUTION_FILES))
     return result
+
+
+EXECUTION_FILES = ("trajectory.json", "trajectory.csv", "replay.html")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenes.files import atomic_write
+from core.files import atomic_write
 from scenes.panda import ARM_JOINTS, FINGER_JOINTS
 from tamp.timing import SAMPLE_DT, Trajectory
 

@@ -26,3 +26,8 @@ def run_cli(*args, cwd=ROOT, timeout=600):
     """Run `python cli.py ARGS`; returns CompletedProcess with text output."""
     return subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout, env={**os.environ, "PYTHONPATH": str(ROOT)})
+
+
+def message_lines(stderr: str) -> list[str]:
+    """stderr without the progress a slow command shows (its status lines end in ' ...'): what it said."""
+    return [line for line in stderr.strip().splitlines() if line.strip() and not line.rstrip().endswith(" ...")]

@@ -106,7 +106,7 @@ def _ok(capsys, *args):
 
 
 @pytest.mark.parametrize("args,words", [
-    (["--perturb", "1.5"], "[0, 1]"), (["--slip", "-0.1"], "[0, 1]"), (["--closed-loop", "--no-sim"], "--no-sim"),
+    (["--perturb", "1.5"], "--perturb"), (["--slip", "-0.1"], "--slip"), (["--closed-loop", "--no-sim"], "--closed-loop"),
 ])
 def test_bad_fault_options_exit_2(tmp_path, capsys, args, words):
     code = cli.main(["plan", "--start", str(ROOT / "README.md"), "--goal", str(ROOT / "README.md"), *args,

@@ -5,10 +5,11 @@ import shutil
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import message_lines, run_cli
 from learning.collect import CollectConfig, collect
 from learning.config import MODELS, TrainConfig
 from learning.dataset import BadDataset, load_images, load_pairs, training_tuples
+from core.artefacts import BadArtefact
 from learning.run import BadRun, load_run
 from learning.models.encode import encode
 from learning.models.make import make_model
@@ -92,6 +93,8 @@ def test_same_seed_same_model_and_states_never_read(data, tmp_path):
     for t in lines:
         t["state_i"] = t["state_j"] = "garbage"
     (scrambled / "train" / "pairs.jsonl").write_text("".join(json.dumps(t) + "\n" for t in lines))
+    from core.artefacts import write_manifest
+    write_manifest(scrambled, "dataset")        # as if collected so: only the labels differ
     b = train_run(str(scrambled), _cfg("pc-siamese", epochs=2), str(tmp_path / "b"), progress=False)
     za = np.load(tmp_path / "a" / "encodings.npz")["z"]
     zb = np.load(tmp_path / "b" / "encodings.npz")["z"]
@@ -126,13 +129,22 @@ def test_train_bad_input_one_line_exit_2(data, tmp_path):
     shutil.copytree(data / "train", mixed)
     import cv2
     cv2.imwrite(str(mixed / "images" / "000005.png"), np.zeros((40, 50, 3), np.uint8))
-    cases.append((["--data", mixed, "--model", "pca"], "mixed sizes"))
+    cases.append((["--data", mixed, "--model", "pca"], "incomplete"))     # a split copied out has no manifest
+    cases.append((["--data", mixed, "--model", "pca", "--allow-incomplete"], "mixed sizes"))
+    edited = tmp_path / "edited"
+    shutil.copytree(data, edited)
+    cv2.imwrite(str(edited / "train" / "images" / "000005.png"), np.zeros((SIZE, SIZE, 3), np.uint8))
+    cases.append((["--data", edited, "--model", "pca"], "000005.png does not match its SHA-256"))
+    gone = tmp_path / "gone"
+    shutil.copytree(data, gone)
+    (gone / "train" / "images" / "000007.png").unlink()
+    cases.append((["--data", gone / "train", "--model", "pca"], "000007.png is missing"))
     for args, words in cases:
         out = tmp_path / "run"
         r = _train(*args, "--out", out)
         assert r.returncode == 2, (args, r.stderr)
         assert words in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert len(message_lines(r.stderr)) == 1, r.stderr
         assert not out.exists() and not list(tmp_path.glob(".run.partial*"))
 
 
@@ -146,7 +158,7 @@ def test_existing_run_needs_force_and_tampering_is_caught(data, tmp_path):
     blob = bytearray(weights.read_bytes())
     blob[-1] ^= 0xFF
     weights.write_bytes(bytes(blob))
-    with pytest.raises(BadRun, match="SHA-256"):
+    with pytest.raises(BadArtefact, match="SHA-256"):
         load_run(out)
     (out / "config.json").write_text(json.dumps({"model": "pca"}))
     with pytest.raises(BadRun, match="not a run folder of ours"):
@@ -214,7 +226,7 @@ def test_train_never_deletes_what_it_did_not_make(data, tmp_path):
     afile = tmp_path / "notes.txt"
     afile.write_text("keep me")
     before = sorted(p.name for p in (data / "train").iterdir())
-    for out, words in ((mine, "not a run folder of ours"), (afile, "is a file"), (data, "overlap"),
+    for out, words in ((mine, "not a folder this tool wrote"), (afile, "is a file"), (data, "overlap"),
                        (data / "train" / "run", "overlap")):
         r = _train("--data", data, "--model", "pca", "--out", out, "--force")
         assert r.returncode == 2 and words in r.stderr and len(r.stderr.strip().splitlines()) == 1, (out, r.stderr)
@@ -240,6 +252,7 @@ def test_an_interrupted_dataset_is_refused_unless_asked(data, tmp_path):
     meta = json.loads((partial / "train" / "meta.json").read_text())
     meta["complete"] = False
     (partial / "train" / "meta.json").write_text(json.dumps(meta))
+    (partial / "manifest.json").unlink()            # collect writes it last: a stopped collection has none
     r = _train("--data", partial, "--model", "pca", "--out", tmp_path / "r")
     assert r.returncode == 2 and "incomplete" in r.stderr and not (tmp_path / "r").exists()
     r = _train("--data", partial, "--model", "pca", "--out", tmp_path / "r", "--allow-incomplete")
@@ -256,8 +269,8 @@ def test_every_file_of_a_run_is_checked_against_its_manifest(data, tmp_path):
     arrays["radius"] = arrays["radius"] * 100 + 1e3      # an edited roadmap would accept any image
     arrays["labels"] = np.zeros_like(arrays["labels"])
     np.savez(out / "roadmap.npz", **arrays)
-    with pytest.raises(BadRun, match="roadmap.npz does not match its SHA-256"):
+    with pytest.raises(BadArtefact, match="roadmap.npz does not match its SHA-256"):
         load_run(out)
     (out / "manifest.json").unlink()
-    with pytest.raises(BadRun, match="manifest"):
+    with pytest.raises(BadArtefact, match="manifest"):
         load_run(out)

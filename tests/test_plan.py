@@ -225,4 +225,12 @@ def test_a_reused_output_folder_holds_only_the_new_plan(images, tmp_path, capsys
     (foreign / "storyboard.png").write_bytes(b"someone else's")
     code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
                         "--no-sim", "--out", str(foreign))
-    assert code == 2 and "left as they are" in err and (foreign / "storyboard.png").read_bytes() == b"someone else's"
+    assert code == 2 and "left as it is" in err and (foreign / "storyboard.png").read_bytes() == b"someone else's"
+    (out / "my_notes.txt").write_text("mine")               # the user's file inside a plan folder of ours ...
+    assert _run(capsys, *args, "--no-sim")[0] == 0
+    assert (out / "my_notes.txt").read_text() == "mine"     # ... outlives the next plan there
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["kind"] == "plan" and "my_notes.txt" not in manifest["files"] and "plan.json" in manifest["files"]
+    code, _, err = _run(capsys, "plan", "--start", str(out / "storyboard.png"), "--goal", str(images / "goal.png"),
+                        "--no-sim", "--out", str(out))     # an input the new plan would delete
+    assert code == 2 and "previous plan" in err and (out / "storyboard.png").exists()

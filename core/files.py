@@ -7,6 +7,19 @@ import tempfile
 from pathlib import Path
 
 
+MADE_BY = {"made-by": "visual-tamp"}    # a PNG text chunk on the images our commands write as their output
+
+
+def made_by_us(path: str | Path) -> bool:
+    """Whether an existing file is a PNG one of our commands wrote (so that replacing it loses nothing)."""
+    try:
+        from PIL import Image
+        with Image.open(path) as im:
+            return (getattr(im, "text", {}) or {}).get("made-by") == MADE_BY["made-by"]
+    except Exception:       # not an image, unreadable: not ours
+        return False
+
+
 def atomic_write(path: str | Path, data: bytes) -> None:
     """Write to a temporary file beside `path`, then rename it into place."""
     path = Path(path)
