@@ -160,8 +160,6 @@ def cmd_execute(args) -> None:
     if not actions:
         _fail("--actions is empty: give PICK-PLACE pairs, e.g. 3-4,0-1")
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        _fail(f"--out {out} exists and is not a folder")
     faults = {"none": None, "fingers-stay-open": Faults(fingers_stay_open=True),
               "low-friction": Faults(friction=0.01), "slip": Faults(open_early_s=1.0)}[args.fault]
     result = execute(args.task, args.start_state, actions, out, html=not args.no_html, faults=faults)
@@ -188,7 +186,8 @@ def cmd_execute(args) -> None:
 
 def _plan_summary(doc: dict, out) -> str:
     sim = doc["simulation"]
-    actions = ", ".join(f"{a['pick']}-{a['place']}" for a in doc["actions"]) or "none (start = goal)"
+    actions = ", ".join(f"{a['pick']}-{a['place']}" for a in doc["actions"]) or \
+        "none: start and goal show the same state (a valid plan of zero actions)"
     lines = [f"task {doc['task']}: nodes {doc['start_node']} -> {doc['goal_node']} via {doc['nodes']}",
              f"actions: {actions}",
              f"start state {doc['start_state']['state']} ({doc['start_state']['source']}), "
@@ -457,7 +456,7 @@ def main(argv: list[str] | None = None) -> int:
         return exit_code(e)
     except KeyboardInterrupt as e:
         status.cancel()
-        print("interrupted", file=sys.stderr)
+        print("\ninterrupted", file=sys.stderr)      # on a line of its own, after a progress bar
         return exit_code(e)
     except Exception as e:  # an internal failure: one line, the traceback on request
         status.cancel()

@@ -32,7 +32,7 @@ from pipeline.demo import HARDEST                     # noqa: E402
 from pipeline.plan import PlanRefused, plan          # noqa: E402
 from scenes.images import write_png                  # noqa: E402
 from scenes.observe import Renderer, render_seeded   # noqa: E402
-from scenes.rules import TASKS, Action, get_task     # noqa: E402
+from scenes.rules import TASKS, get_task, reaches   # noqa: E402
 
 
 def render(renderer, task, state, seed, path, rng):
@@ -41,16 +41,6 @@ def render(renderer, task, state, seed, path, rng):
     rgb, _ = render_seeded(renderer, state, view, seed, HARDEST[task]["distractors"])
     write_png(path, rgb)
     return path
-
-
-def reaches(task, start, goal, actions) -> bool:
-    rules, state = get_task(task), start
-    for a in actions:
-        action = Action(a["pick"], a["place"])
-        if not rules.is_legal(state, action):
-            return False
-        state = rules.apply(state, action)
-    return state == goal
 
 
 def junk_images(folder: Path, task: str, n: int, rng) -> list[Path]:

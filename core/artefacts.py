@@ -71,8 +71,8 @@ def kind_of(folder: str | Path) -> str | None:
     return doc.get("kind") if doc else None
 
 
-def check_manifest(folder: str | Path, kind: str, required: tuple = (), prefix: str = "") -> dict:
-    """Every file the manifest lists (under `prefix`) is there and unchanged; `required` files are listed.
+def check_manifest(folder: str | Path, kind: str, required: tuple = ()) -> dict:
+    """Every file the manifest lists is there and unchanged, and it lists the `required` files.
 
     Raises BadArtefact naming the file otherwise.  Returns the manifest.
     """
@@ -85,8 +85,6 @@ def check_manifest(folder: str | Path, kind: str, required: tuple = (), prefix: 
     if unlisted:
         raise BadArtefact(f"{kind} {folder}: its {MANIFEST} does not cover {', '.join(unlisted)}")
     for name, digest in files.items():
-        if not name.startswith(prefix):
-            continue
         path = folder / name
         if not path.is_file():
             raise BadArtefact(f"{kind} {folder} is incomplete: {name} is missing")

@@ -200,7 +200,7 @@ def _complete_lines(pairs_path: Path) -> list[dict]:
 def check_output(out: Path, config: CollectConfig, resume: bool) -> None:
     """Refuse an output folder we would clobber or cannot write, before writing anything."""
     if out.exists() and not out.is_dir():
-        raise BadInput(f"output {out} exists and is not a folder")
+        raise BadInput(f"output {out} exists and is a file, not a dataset folder: it is left as it is")
     for split in SPLITS:
         meta = read_meta(out / split)
         if meta is None:

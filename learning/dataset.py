@@ -37,10 +37,11 @@ def dataset_root(split_dir: Path) -> tuple[Path, str]:
 
 
 def check_whole(split_dir: str | Path, allow_incomplete: bool = False) -> None:
-    """The split's files are those `collect` wrote when it finished (DIR/manifest.json), unchanged."""
+    """The dataset's files are those `collect` wrote when it finished (DIR/manifest.json), unchanged: every
+    split's, since a command that reads one split may read the others' labels too (evaluate)."""
     folder, prefix = dataset_root(Path(split_dir))
     if artefacts.kind_of(folder) == "dataset":
-        artefacts.check_manifest(folder, "dataset", required=(f"{prefix}pairs.jsonl",), prefix=prefix)
+        artefacts.check_manifest(folder, "dataset", required=(f"{prefix}pairs.jsonl",))
     elif not allow_incomplete:
         raise BadDataset(f"dataset {folder} is incomplete: it has no dataset {artefacts.MANIFEST} (its collection "
                          f"stopped before the end, or an older version wrote it); resume the collection to finish "

@@ -32,6 +32,25 @@ def signature(rgb: np.ndarray) -> np.ndarray:
     return small / max(float(small.std()), 1e-6)
 
 
+COLOUR_MIN_SATURATION = 120    # OpenCV's 0-255 HSV: the boxes' and the distractors' strong colours, not the walls
+COLOUR_BINS = 18               # hue bins of 10 degrees
+
+
+def colour_signature(rgb: np.ndarray) -> np.ndarray:
+    """The hues of the strongly coloured pixels (the objects), as shares of the image, square-rooted.
+
+    The layout signature is grey; this one tells a colour-swapped or recoloured picture from the scenes
+    the model was trained on (greyscale, red and blue swapped, hues turned), which an encoder may map to
+    another state with confidence.
+    """
+    import cv2
+    small = cv2.resize(np.ascontiguousarray(rgb), (64, 64), interpolation=cv2.INTER_AREA)
+    hsv = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    strong = (hsv[:, :, 1] >= COLOUR_MIN_SATURATION) & (hsv[:, :, 2] >= 30)
+    counts, _ = np.histogram(hsv[:, :, 0][strong], bins=COLOUR_BINS, range=(0, 180))
+    return np.sqrt(counts / strong.size).astype(np.float32)
+
+
 def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Mean squared difference between every row of a and every row of b, by one matrix product (no n x m x D array)."""
     a, b = np.asarray(a, np.float32), np.asarray(b, np.float32)
@@ -40,12 +59,13 @@ def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def write_appearance(folder: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:
-    """FOLDER/appearance.npz: signatures of a seeded sample of the training images."""
+    """FOLDER/appearance.npz: layout and colour signatures of a seeded sample of the training images."""
     import cv2
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(images), size=min(APPEARANCE_IMAGES, len(images)), replace=False)
-    sigs = [signature(cv2.imread(str(train_dir / images[i]), cv2.IMREAD_COLOR)[:, :, ::-1]) for i in sorted(pick)]
-    np.savez_compressed(Path(folder) / "appearance.npz", signatures=np.stack(sigs).astype(np.float16))
+    rgbs = [cv2.imread(str(train_dir / images[i]), cv2.IMREAD_COLOR)[:, :, ::-1] for i in sorted(pick)]
+    np.savez_compressed(Path(folder) / "appearance.npz", signatures=np.stack([signature(x) for x in rgbs]).astype(np.float16),
+                        colours=np.stack([colour_signature(x) for x in rgbs]))
 
 
 def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path, task: str) -> dict:
@@ -75,9 +95,10 @@ def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path, task: s
     return doc
 
 
-def load_appearance(run: str | Path) -> np.ndarray:
+def load_appearance(run: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """(layout signatures, colour signatures or None for a run written before they were kept)."""
     with np.load(Path(run) / "appearance.npz", allow_pickle=False) as f:
-        return f["signatures"].astype(np.float32)
+        return f["signatures"].astype(np.float32), (f["colours"].astype(np.float32) if "colours" in f else None)
 
 
 def load_nodes(run: str | Path) -> list[dict]:

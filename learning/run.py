@@ -7,7 +7,7 @@
     RUN/encodings.npz        z of every training image, the (non-augmented) tuples and their actions
     RUN/roadmap.json, .npz   the Latent Space Roadmap built on those encodings (learning/roadmap.py)
     RUN/nodes.json, nodes/   each node's believed state and thumbnail (learning/nodes.py)
-    RUN/appearance.npz       signatures of training images, to recognise the task of a picture
+    RUN/appearance.npz       layout and colour signatures of training images, to recognise a picture's task
     RUN/manifest.json        the SHA-256 of every other file (written last; checked on loading)
 
 The folder is written under a temporary name and renamed at the end, so a run
@@ -208,6 +208,8 @@ class Run:
     appearance: np.ndarray                  # signatures of training images (learning.nodes), to recognise the task
     distractors: int = 0                    # as in its training data: what the camera checks render
     appearance_reach: float | None = None   # filled on first use
+    colours: np.ndarray | None = None       # colour signatures of the same images (None: an older run)
+    colour_reach: float | None = None       # filled on first use
 
     def encode(self, rgbs: list[np.ndarray]) -> np.ndarray:
         """Square uint8 images of any size -> their encodings, resized as the training images were."""
@@ -230,11 +232,11 @@ def load_planning_run(run: str | Path) -> Run:
     try:
         roadmap = Roadmap.load(run)
         nodes = load_nodes(run)
-        appearance = load_appearance(run)
+        appearance, colours = load_appearance(run)
         meta = json.loads((run / "meta.json").read_text())
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as error:
         raise BadRun(f"run {run} has an unreadable roadmap, nodes, appearance or meta file: {error}") from None
     if len(nodes) != roadmap.n_nodes:
         raise BadRun(f"run {run}: nodes.json describes {len(nodes)} nodes, its roadmap has {roadmap.n_nodes}")
     return Run(run, config["task"], model, config, roadmap, nodes, appearance,
-               distractors=int(meta.get("distractors", 0) or 0))
+               distractors=int(meta.get("distractors", 0) or 0), colours=colours)

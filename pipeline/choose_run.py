@@ -83,6 +83,35 @@ def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
     return best
 
 
+GREY_CHROMA = 3     # grey levels: an image whose pixels almost all have R, G and B this close is greyscale
+
+
+def _colour_reach(run: Run) -> float:
+    """How far from its nearest neighbour a training image's colours can lie (leave one out, max)."""
+    if run.colour_reach is None:
+        d = ((run.colours[:, None, :] - run.colours[None, :, :]) ** 2).sum(-1)
+        np.fill_diagonal(d, np.inf)
+        run.colour_reach = float(d.min(1).max())
+    return run.colour_reach
+
+
+def check_colours(obs: Observation, run: Run, role: str) -> None:
+    """Refuse a picture whose colours are unlike every training image's (greyscale, swapped channels, a hue
+    shift): the encoder may map it to another state, and with confidence."""
+    from learning.nodes import colour_signature
+    rgb = obs.rgb.astype(np.int16)
+    chroma = np.maximum(np.abs(rgb[..., 0] - rgb[..., 1]), np.abs(rgb[..., 1] - rgb[..., 2]))
+    if float(np.percentile(chroma, 99.5)) <= GREY_CHROMA:
+        raise Refused(f"{role} image {obs.path} is greyscale: the model reads colour images and cannot tell "
+                      f"this scene's state with confidence")
+    if run.colours is None:         # a run written before colour signatures were kept
+        return
+    d = float(((run.colours - colour_signature(obs.rgb)[None, :]) ** 2).sum(1).min())
+    if d > _colour_reach(run) * APPEARANCE_MARGIN:
+        raise Refused(f"{role} image {obs.path} has colours unlike every training image of {run.task} (swapped "
+                      f"channels, a colour cast or a hue shift?): the model cannot read it with confidence")
+
+
 def _other_task_check(chosen: Run, start: Observation, goal: Observation) -> None:
     """Refuse an image that looks like another task's scene more than like this run's."""
     runs = [chosen] + [r for r in (load_planning_run(f) for f in shipped_defaults()) if r.task != chosen.task]
@@ -115,6 +144,8 @@ def choose_run(start: Observation, goal: Observation, task: str | None, run: str
             raise Refused(f"start and goal show different tasks ({seen[0]} and {seen[1]})")
         chosen = next(r for r in runs if r.task == seen[0])
         notes.append(f"recognised task {chosen.task}: using the shipped default run {chosen.path.name}")
-        return chosen
-    _other_task_check(chosen, start, goal)
+    if run is not None or task is not None:
+        _other_task_check(chosen, start, goal)
+    for obs, role in ((start, "start"), (goal, "goal")):
+        check_colours(obs, chosen, role)
     return chosen

@@ -179,3 +179,15 @@ def parse_actions(text: str) -> list[Action]:
         except ValueError:
             raise BadState(f"action {part!r} must be PICK-PLACE with cell numbers, e.g. 3-4") from None
     return out
+
+
+def reaches(task: str, start: str, goal: str, actions: list[dict]) -> bool:
+    """Whether plan.json-style actions ({"pick", "place"}), applied from `start` by the rules, are all legal
+    and end in `goal` (how the benchmarks score a plan against the true states only they hold)."""
+    rules, state = get_task(task), start
+    for a in actions:
+        action = Action(a["pick"], a["place"])
+        if not rules.is_legal(state, action):
+            return False
+        state = rules.apply(state, action)
+    return state == goal

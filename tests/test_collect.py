@@ -113,7 +113,7 @@ def test_collect_refuses_existing_dataset_and_unwritable_paths(dataset, tmp_path
     blocker = tmp_path / "file"
     blocker.write_text("x")
     r = run_cli("collect", "--task", "box_stacking", "--views", "front", "--pairs", "3", "--out", blocker)
-    assert r.returncode == 2 and "not a folder" in r.stderr
+    assert r.returncode == 2 and "not a dataset folder" in r.stderr and blocker.read_text() == "x"
 
 
 @pytest.mark.parametrize("state,words", [("11010010", "characters"), ("110100010", "floats"),

@@ -108,12 +108,15 @@ def test_plan_bad_files_exit_2_in_one_line(images, tmp_path, capsys, name, words
     assert code == 2 and len(lines) == 1 and words in lines[0], err
 
 
-def test_greyscale_16_bit_and_other_sizes_are_converted_with_a_note(images, tmp_path, capsys):
-    code, stdout, err = _run(capsys, "plan", "--start", str(images / "wide.jpg"), "--goal", str(images / "grey16.png"),
+def test_other_sizes_are_converted_with_a_note_and_greyscale_is_refused(images, tmp_path, capsys):
+    code, stdout, err = _run(capsys, "plan", "--start", str(images / "wide.jpg"), "--goal", str(images / "goal.png"),
                              "--task", BM, "--no-sim", "--out", str(tmp_path / "p"), "--json")
     assert code == 0, err
     notes = " | ".join(json.loads(stdout)["notes"])
-    assert "16-bit greyscale" in notes and "centre-cropped" in notes and "resized" in notes
+    assert "centre-cropped" in notes and "resized" in notes
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "grey16.png"),
+                        "--task", BM, "--no-sim", "--out", str(tmp_path / "p"))
+    assert code == 2 and "greyscale" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_run_folder_that_is_not_ours_and_an_unreachable_goal(images, tmp_path, capsys):
