@@ -371,6 +371,7 @@ def main() -> int:
     p.add_argument("--cases", type=int, default=500)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--interrupts", type=int, default=6, help="of the cases, this many interrupts (child processes)")
+    p.add_argument("--log", help="append each case and its outcome to this file as it runs")
     args = p.parse_args()
     from tqdm import tqdm
     rng = np.random.default_rng(args.seed)
@@ -383,10 +384,17 @@ def main() -> int:
                                                                   p=[0.45, 0.2, 0.35]))
         rng.shuffle(kinds)
         bar = tqdm(kinds, desc="hostile cases", unit="case", file=sys.stderr)
+        log = open(args.log, "a") if args.log else None
         for n, kind in enumerate(bar):
+            if log:
+                log.write(f"{n} {kind} ...\n")
+                log.flush()
             case = {"args": case_args, "artefact": case_artefact, "image": case_image,
                     "interrupt": case_interrupt}[kind](fx, rng, n)
             results.append(case)
+            if log:
+                log.write(f"{n} {case['case']} -> {case['outcome']}\n")
+                log.flush()
             bar.set_postfix(bad=sum(r["outcome"] not in GOOD for r in results), refresh=False)
         os.chmod(fx.readonly, 0o755)
     table = Counter((r["class"], r["outcome"]) for r in results)

@@ -62,3 +62,11 @@ def output_file(path: str | Path, suffixes: tuple, field: str, what: str) -> Pat
                        f"choose another name", field)
     check_writable(path.parent, what)
     return path
+
+
+def workers(value, field: str = "workers") -> None:
+    """Worker processes: at least 1, and not more than the machine can hold (each one loads its own world or
+    model, about 120 MB: thousands would exhaust the memory before the first result)."""
+    import os
+    limit = min(64, 4 * (os.cpu_count() or 1))
+    whole_between(value, 1, limit, field, f"number of worker processes (this machine: at most {limit})")

@@ -98,7 +98,7 @@ def validate(config: CollectConfig, workers: int = 1) -> None:
     checks.whole_at_least(config.holdout, 0, "holdout", "number of holdout tuples")
     checks.whole_at_least(config.val, 0, "val", "number of validation tuples")
     checks.whole_at_least(config.seed, 0, "seed", "seed")
-    checks.whole_at_least(workers, 1, "workers", "number of workers")
+    checks.workers(workers)
     check_distractors(config.task, config.distractors)
     checks.whole_between(config.size, 32, 1024, "size", "image size in pixels")
 

@@ -209,7 +209,7 @@ class Run:
     distractors: int = 0                    # as in its training data: what the camera checks render
     appearance_reach: float | None = None   # filled on first use
     colours: np.ndarray | None = None       # colour signatures of the same images (None: an older run)
-    colour_reach: float | None = None       # filled on first use
+    colour_reach: tuple | None = None       # filled on first use (pipeline.choose_run)
 
     def encode(self, rgbs: list[np.ndarray]) -> np.ndarray:
         """Square uint8 images of any size -> their encodings, resized as the training images were."""

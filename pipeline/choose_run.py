@@ -86,12 +86,14 @@ def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
 GREY_CHROMA = 3     # grey levels: an image whose pixels almost all have R, G and B this close is greyscale
 
 
-def _colour_reach(run: Run) -> float:
-    """How far from its nearest neighbour a training image's colours can lie (leave one out, max)."""
+def _colour_reach(run: Run) -> tuple[float, float]:
+    """How far from its nearest neighbour a training image's colours lie (leave one out): the farthest, and
+    the COLOUR_FLOOR_QUANTILE of them (an ordinary picture's distance)."""
     if run.colour_reach is None:
         d = ((run.colours[:, None, :] - run.colours[None, :, :]) ** 2).sum(-1)
         np.fill_diagonal(d, np.inf)
-        run.colour_reach = float(d.min(1).max())
+        nearest = d.min(1)
+        run.colour_reach = (float(nearest.max()), float(np.quantile(nearest, COLOUR_FLOOR_QUANTILE)))
     return run.colour_reach
 
 
@@ -106,10 +108,39 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
                       f"this scene's state with confidence")
     if run.colours is None:         # a run written before colour signatures were kept
         return
-    d = float(((run.colours - colour_signature(obs.rgb)[None, :]) ** 2).sum(1).min())
-    if d > _colour_reach(run) * APPEARANCE_MARGIN:
-        raise Refused(f"{role} image {obs.path} has colours unlike every training image of {run.task} (swapped "
-                      f"channels, a colour cast or a hue shift?): the model cannot read it with confidence")
+
+    def nearest(rgb):
+        return float(((run.colours - colour_signature(rgb)[None, :]) ** 2).sum(1).min())
+    own = nearest(obs.rgb)
+    reach, floor = _colour_reach(run)
+    if own > reach * APPEARANCE_MARGIN:
+        raise Refused(f"{role} image {obs.path} has colours unlike every training image of {run.task}: the model "
+                      f"cannot read it with confidence")
+    # Relative to itself: a picture that looks much more like the training images with its red and blue
+    # swapped back, or its hues turned back, is most likely a swapped or hue-shifted one.
+    for undo, what in ((_swap_red_blue, "red and blue swapped"), (lambda x: _turn_hue(x, 30), "hues turned"),
+                       (lambda x: _turn_hue(x, -30), "hues turned")):
+        if own > floor and own > COLOUR_RATIO * nearest(undo(obs.rgb)):
+            raise Refused(f"{role} image {obs.path} looks like a {run.task} scene with its colours changed "
+                          f"({what}?): the model cannot read it with confidence")
+
+
+# Chosen on the validation splits of the defaults' datasets (120 images a task): none of the renders, their
+# JPEG 70, noisy or 0.8-exposure copies refused; 98-100 % of red-blue swaps and 86-100 % of +-30 degree hue
+# turns refused (docs/results.md).
+COLOUR_RATIO = 3.0              # the undone picture must be this much nearer the training images ...
+COLOUR_FLOOR_QUANTILE = 0.9     # ... and the picture itself farther than 90 % of the training images are
+
+
+def _swap_red_blue(rgb: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(rgb[:, :, ::-1])
+
+
+def _turn_hue(rgb: np.ndarray, degrees: int) -> np.ndarray:
+    import cv2
+    hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)
+    hsv[:, :, 0] = ((hsv[:, :, 0].astype(np.int16) + degrees // 2) % 180).astype(np.uint8)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
 
 
 def _other_task_check(chosen: Run, start: Observation, goal: Observation) -> None:
