@@ -15,7 +15,7 @@ from pathlib import Path
 
 
 from core import defaults
-from core.errors import BadInput, exit_code, verdict_exit_code
+from core.errors import BadInput, exit_code, is_path_error, verdict_exit_code
 
 
 def _fail(message: str) -> None:
@@ -462,6 +462,10 @@ def main(argv: list[str] | None = None) -> int:
         status.cancel()
         if os.environ.get("VTP_DEBUG"):
             raise
+        if is_path_error(e):    # a path the system will not use (too long, no permission, disk full): exit 2
+            where = f"{str(e.filename)[:120]}: " if e.filename else ""
+            print(f"error: cannot use {where}{e.strerror or e}", file=sys.stderr)
+            return exit_code(e)
         print(f"internal error: {type(e).__name__}: {e} (set VTP_DEBUG=1 for the traceback)", file=sys.stderr)
         return exit_code(e)
     finally:

@@ -50,16 +50,34 @@ BAD_NUMBERS = ["-1", "-5", "0", "nan", "inf", "-inf", "1e12", "99999999", "abc",
 
 
 # -- running one command line ---------------------------------------------------------
-def run(argv: list[str]) -> tuple[int, str, str]:
+CASE_LIMIT_S = 30       # a valid command with a big setting (collect --pairs 100000) works for minutes: stop it
+LONG = -1               # the "exit code" of a command stopped at the case limit
+
+
+class CaseLimit(BaseException):
+    """Raised by SIGALRM at the case limit; not an Exception, so `cli.main` does not catch it."""
+
+
+def _alarm(signum, frame):
+    raise CaseLimit
+
+
+def run(argv: list[str], limit_s: int = CASE_LIMIT_S) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
+    signal.signal(signal.SIGALRM, _alarm)
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        signal.alarm(limit_s)
         try:
             code = cli.main([str(a) for a in argv])
+        except CaseLimit:
+            code = LONG
         except SystemExit as e:             # never expected: main returns codes
             code = int(e.code or 0) + 1000
         except BaseException as e:          # noqa: BLE001 - a crash through main is what we look for
             err.write(f"Traceback (escaped main): {type(e).__name__}: {e}\n")
             code = 1001
+        finally:
+            signal.alarm(0)
     return code, out.getvalue(), err.getvalue()
 
 
@@ -86,6 +104,8 @@ def digest(path: Path) -> str:
 def judge_exit(code: int, stderr: str, allowed=(0, 2, 3)) -> str:
     if "Traceback" in stderr:
         return "traceback"
+    if code == LONG:
+        return "valid, still working at the case limit" if 0 in allowed else "hung"
     if code == 1:
         return "exit 1"
     if code not in allowed:
@@ -106,9 +126,10 @@ class Fixture:
         self.data = tmp / "data"
         self.run = tmp / "run"
         code, _, err = run(["collect", "--task", "box_manipulation", "--views", "top", "--pairs", 40,
-                            "--holdout", 10, "--size", 64, "--seed", 3, "--out", self.data])
+                            "--holdout", 10, "--size", 64, "--seed", 3, "--out", self.data], limit_s=600)
         assert code == 0, err
-        code, _, err = run(["train", "--data", self.data, "--model", "pca", "--image-size", 32, "--out", self.run])
+        code, _, err = run(["train", "--data", self.data, "--model", "pca", "--image-size", 32, "--out", self.run],
+                           limit_s=600)
         assert code == 0, err
         self.user_dir = tmp / "my_thesis"
         self.user_dir.mkdir()
@@ -363,7 +384,8 @@ def case_interrupt(fx: Fixture, rng, n: int) -> dict:
     return {"class": "interrupt", "case": f"{sig.name} after {after:.1f} s", "outcome": verdict, "err": lines[-2:]}
 
 
-GOOD = {"refused (2)", "ran (0)", "ran (3)", "planned right", "stopped (130), one line", "finished before the signal"}
+GOOD = {"refused (2)", "ran (0)", "ran (3)", "valid, still working at the case limit", "planned right",
+        "stopped (130), one line", "finished before the signal"}
 
 
 def main() -> int:

@@ -6,6 +6,8 @@ stderr that names the flag too, and the exit code below.
 """
 from __future__ import annotations
 
+import errno
+
 EXIT_CODES = {
     "success": 0,
     "internal_error": 1,      # a bug or an environment failure: one line, the traceback with VTP_DEBUG=1
@@ -30,13 +32,23 @@ class Refused(BadInput):
     """An input the planner will not act on (exit 2): an unknown scene, an unreachable goal."""
 
 
+# A path the user gave that the system will not use (too long, no permission, a full or read-only disk, a
+# file where a folder should be): bad input, not a bug, wherever it is met.
+PATH_ERRNOS = {errno.ENAMETOOLONG, errno.ENOENT, errno.ENOTDIR, errno.EISDIR, errno.EACCES, errno.EPERM,
+               errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.ELOOP, errno.EEXIST}
+
+
+def is_path_error(error: BaseException) -> bool:
+    return isinstance(error, OSError) and error.errno in PATH_ERRNOS
+
+
 def exit_code(error: BaseException | None) -> int:
     """The exit code of a command that ended with `error` (None: it finished)."""
     if error is None:
         return EXIT_CODES["success"]
     if isinstance(error, KeyboardInterrupt):
         return EXIT_CODES["interrupted"]
-    if isinstance(error, BadInput):
+    if isinstance(error, BadInput) or is_path_error(error):
         return EXIT_CODES["bad_input"]
     return EXIT_CODES["internal_error"]
 

@@ -23,6 +23,7 @@ class Observation:
     path: str
     rgb: np.ndarray                              # uint8 (H, W, 3), square
     notes: list = field(default_factory=list)    # conversions made, in words
+    squashed: np.ndarray | None = None           # a non-square frame resized whole to a square: the other reading
 
 
 def read_observation(path: str | Path, role: str) -> Observation:
@@ -56,9 +57,12 @@ def read_observation(path: str | Path, role: str) -> Observation:
     h, w = rgb.shape[:2]
     if h < 16 or w < 16:
         raise BadImage(f"{role} image {path} is {w}x{h} pixels: too small to show a scene")
-    if h != w:
+    squashed = None
+    if h != w:      # a wider field of view (crop it) or a stretched frame (squash it back)? Both are kept
+        import cv2
         side = min(h, w)
         y0, x0 = (h - side) // 2, (w - side) // 2
+        squashed = np.ascontiguousarray(cv2.resize(rgb, (side, side), interpolation=cv2.INTER_AREA))
         rgb = rgb[y0:y0 + side, x0:x0 + side]
         notes.append(f"{role} image is {w}x{h}: centre-cropped to {side}x{side}")
-    return Observation(str(path), np.ascontiguousarray(rgb), notes)
+    return Observation(str(path), np.ascontiguousarray(rgb), notes, squashed)

@@ -83,6 +83,7 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
         _note_resizing(run, (start, goal), notes)
         with timings.phase("encode_s"):
             z = run.encode([start.rgb, goal.rgb])
+            _check_framing(run, z, (start, goal))
         with timings.phase("roadmap_s"):
             found = _paths(run, z, (start, goal), repairs)
         report = _report(run, found, z, start, goal, repairs, options, notes)
@@ -148,6 +149,19 @@ def _note_resizing(run: Run, observations, notes: list) -> None:
     for obs, role in zip(observations, ("start", "goal")):
         if obs.rgb.shape[0] != defaults.IMAGE_PX:
             notes.append(f"{role} image {obs.rgb.shape[0]}x{obs.rgb.shape[0]} resized to the model's {size}x{size} input")
+
+
+def _check_framing(run: Run, z: np.ndarray, observations) -> None:
+    """A non-square frame is read two ways, centre-cropped and squashed whole; when the two land in different
+    nodes the tool cannot tell which state it shows, and refuses instead of guessing."""
+    for zk, obs, role in zip(z, observations, ("start", "goal")):
+        if obs.squashed is None:
+            continue
+        cropped, squashed = run.roadmap.nearest(zk)[0], run.roadmap.nearest(run.encode([obs.squashed])[0])[0]
+        if cropped != squashed:
+            raise Refused(f"{role} image {obs.path} is not square, and read centre-cropped or squashed whole it "
+                          f"shows different states (nodes {cropped} and {squashed}): the camera's framing is "
+                          f"unclear; give a square image framed as the training images are")
 
 
 def _paths(run: Run, z: np.ndarray, observations, repairs):

@@ -50,3 +50,12 @@ def test_identical_start_and_goal_is_a_zero_action_success(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert code == 0 and doc["actions"] == [] and doc["verdict"] == "success"
     assert doc["simulation"]["final_state"] == "110100100" and doc["final_observation"]["in_goal_node"]
+
+
+def test_a_path_the_system_will_not_use_is_bad_input(tmp_path, capsys):
+    import errno
+    assert exit_code(OSError(errno.ENAMETOOLONG, "File name too long")) == 2
+    assert exit_code(OSError(errno.EIO, "I/O error")) == 1          # the disk failing is not the user's input
+    code = cli.main(["plan", "--start", "x" * 300 + ".png", "--goal", "g.png", "--out", str(tmp_path / "p")])
+    err = capsys.readouterr().err
+    assert code == 2 and "File name too long" in err and len(err.strip().splitlines()) == 1, err

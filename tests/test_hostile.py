@@ -240,3 +240,18 @@ def test_a_slow_command_says_what_it_does_within_a_second(world, tmp_path):
     proc.kill()
     proc.communicate()
     assert first.strip().endswith("...") and waited < 1.5, (first, waited)     # 1 s, and a loaded machine's slack
+
+
+def test_a_stretched_frame_is_refused_or_planned_right(world, tmp_path, capsys):
+    """Read centre-cropped and squashed whole; when the two readings disagree the plan is refused."""
+    from PIL import Image
+    from scenes.rules import reaches
+    stretched = tmp_path / "wide.png"
+    Image.open(world / "start.png").convert("RGB").resize((640, 480)).save(stretched)
+    code, stdout, err = _run(capsys, "plan", "--start", stretched, "--goal", world / "goal.png", "--no-sim", "--json",
+                             "--out", tmp_path / "p")
+    assert code in (0, 2), err
+    if code == 2:
+        assert "framing" in err or "no known state" in err, err
+    else:
+        assert reaches(BM, "110100100", "101100100", json.loads(stdout)["actions"])
