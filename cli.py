@@ -446,6 +446,9 @@ def main(argv: list[str] | None = None) -> int:
     import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
     logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
+    # After Ctrl-C stops worker processes, multiprocessing's resource tracker cleans their semaphores up and
+    # warns about each; the tracker inherits this filter, so "interrupted" stays the one line said.
+    os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
     status = _status_timer(args)
     try:
         return args.func(args) or exit_code(None)

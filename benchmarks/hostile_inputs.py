@@ -10,7 +10,8 @@ Four classes of case, drawn at random:
             inverted, a channel dropped) or broken (truncated, text, empty, 1 px, RGBA, 16-bit, JPEG,
             palette), planned with the shipped defaults: refused (exit 2), or planned right by the rules
             from the true states that only this script holds; never a plan to the wrong state;
-  interrupt `collect --workers 2` stopped by SIGINT or SIGTERM mid-way: exit 130 and one line.
+  interrupt `collect --workers 2` or `benchmark --workers 2` stopped by SIGINT (to the process group, as
+            Ctrl-C) or SIGTERM mid-way: exit 130 and one line.
 
 Cases run in this process through `cli.main` (the interrupts in a child process).  Prints the counts by
 class and outcome, and every bad case (a traceback, exit 1, a refusal of more than one line, lost user
@@ -357,10 +358,16 @@ def case_image(fx: Fixture, rng, n: int) -> dict:
 # -- class 4: interrupts ----------------------------------------------------------------
 def case_interrupt(fx: Fixture, rng, n: int) -> dict:
     sig = signal.SIGINT if rng.random() < 0.5 else signal.SIGTERM
-    after = float(rng.uniform(1.0, 4.0))
-    out = fx.tmp / f"collect{n}"
-    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "collect", "--task", "box_stacking", "--views",
-                             "front", "--pairs", "3000", "--holdout", "10", "--workers", "2", "--out", str(out)],
+    out = fx.tmp / f"interrupted{n}"
+    if rng.random() < 0.5:      # while rendering with two workers
+        after = float(rng.uniform(1.0, 4.0))
+        argv = ["collect", "--task", "box_stacking", "--views", "front", "--pairs", "3000", "--holdout", "10",
+                "--workers", "2", "--out", str(out)]
+    else:                       # while training two models in two worker processes
+        after = float(rng.uniform(8.0, 20.0))
+        argv = ["benchmark", "--task", "box_manipulation", "--views", "top", "--pairs", "200", "--holdout", "20",
+                "--models", "pca,ae", "--epochs", "50", "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), *argv],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     time.sleep(after)
@@ -370,7 +377,8 @@ def case_interrupt(fx: Fixture, rng, n: int) -> dict:
     except subprocess.TimeoutExpired:
         proc.kill()
         _, err = proc.communicate()
-        return {"class": "interrupt", "case": f"{sig.name} after {after:.1f} s", "outcome": "hung", "err": []}
+        return {"class": "interrupt", "case": f"{argv[0]} {sig.name} after {after:.1f} s", "outcome": "hung",
+                "err": []}
     lines = said(err)
     if "Traceback" in err:
         verdict = "traceback"
@@ -381,7 +389,8 @@ def case_interrupt(fx: Fixture, rng, n: int) -> dict:
     else:
         verdict = f"exit {proc.returncode}, {len(lines)} lines"
     shutil.rmtree(out, ignore_errors=True)
-    return {"class": "interrupt", "case": f"{sig.name} after {after:.1f} s", "outcome": verdict, "err": lines[-2:]}
+    return {"class": "interrupt", "case": f"{argv[0]} {sig.name} after {after:.1f} s", "outcome": verdict,
+            "err": lines[-2:]}
 
 
 GOOD = {"refused (2)", "ran (0)", "ran (3)", "valid, still working at the case limit", "planned right",

@@ -132,6 +132,16 @@ def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
         raise BadInput(f"no Ray cluster answers at {address} ({e.strerror or e})", "ray_address") from None
 
 
+def _job(arguments: tuple) -> tuple[str, dict]:
+    return arguments[0], job(*arguments)
+
+
+def _ignore_ctrl_c() -> None:
+    """In a worker: Ctrl-C reaches the whole process group; only the parent answers it."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_benchmark(data: str, out: str, task: str, models: list[str] | None = None, augment: int = 0, seed: int = 0,
                   queries: int = 1000, workers: int = 2, ray_address: str | None = None, epochs: int | None = None,
                   progress: bool = True) -> dict:
@@ -164,14 +174,17 @@ def run_benchmark(data: str, out: str, task: str, models: list[str] | None = Non
         if ray_address:
             raise BadInput("a Ray cluster address needs Ray: pip install '.[cluster]'")
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(job, *a): a[0] for a in args}
-            for future in as_completed(futures):
-                model = futures[future]
-                results[model] = future.result()
+        pool = mp.get_context("spawn").Pool(min(workers, len(args)), _ignore_ctrl_c)
+        try:
+            for model, result in pool.imap_unordered(_job, args):
+                results[model] = result
                 bar.set_postfix_str(f"{model} done")
                 bar.update(1)
+        except BaseException:       # Ctrl-C: the parent says so in one line; the workers just stop
+            pool.terminate()
+            raise
+        pool.close()
+        pool.join()
     bar.close()
     rows = [results[m] for m in models]
     md, csv_text = tables(rows, task)
