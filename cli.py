@@ -465,6 +465,9 @@ def main(argv: list[str] | None = None) -> int:
         status.cancel()
         if os.environ.get("VTP_DEBUG"):
             raise
+        if isinstance(e, MemoryError):      # settings bigger than this machine: say so, exit 2
+            print(f"error: out of memory ({e}): choose smaller settings", file=sys.stderr)
+            return exit_code(e)
         if is_path_error(e):    # a path the system will not use (too long, no permission, disk full): exit 2
             where = f"{str(e.filename)[:120]}: " if e.filename else ""
             print(f"error: cannot use {where}{e.strerror or e}", file=sys.stderr)

@@ -48,7 +48,7 @@ def exit_code(error: BaseException | None) -> int:
         return EXIT_CODES["success"]
     if isinstance(error, KeyboardInterrupt):
         return EXIT_CODES["interrupted"]
-    if isinstance(error, BadInput) or is_path_error(error):
+    if isinstance(error, BadInput) or is_path_error(error) or isinstance(error, MemoryError):
         return EXIT_CODES["bad_input"]
     return EXIT_CODES["internal_error"]
 

@@ -181,7 +181,7 @@ def read_meta(split_dir: Path) -> dict | None:
         return None
     try:
         return json.loads(meta.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError):       # ValueError: not JSON, or not even text (UnicodeDecodeError)
         raise BadInput(f"{meta} is not a readable dataset meta.json") from None
 
 

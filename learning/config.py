@@ -72,7 +72,7 @@ class TrainConfig:
                            ("base_channels", "base channels"), ("min_samples", "HDBSCAN min_samples")):
             checks.whole_at_least(getattr(self, name), 1, name, what)
         checks.whole_at_least(self.min_cluster_size, 2, "min_cluster_size", "minimum cluster size (HDBSCAN)")
-        checks.whole_at_least(self.image_size, 16, "image_size", "input image size in px")
+        checks.whole_between(self.image_size, 16, 1024, "image_size", "input image size in px")
         checks.whole_at_least(self.augment, 0, "augment", "augmentation")
         checks.whole_at_least(self.seed, 0, "seed", "seed")
         if self.stages is not None:

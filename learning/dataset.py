@@ -59,11 +59,12 @@ def load_pairs(split_dir: str | Path, allow_incomplete: bool = False) -> PairDat
         raise BadDataset(f"{root} is not a dataset: it has no meta.json and pairs.jsonl{hint}")
     try:
         meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError:
-        raise BadDataset(f"{meta_path} is not valid JSON") from None
+        lines = pairs_path.read_text().splitlines()
+    except ValueError:                  # not JSON, or not even text (UnicodeDecodeError)
+        raise BadDataset(f"{meta_path} or {pairs_path.name} is not valid JSON text") from None
     index: dict[str, int] = {}
     rows, actions = [], []
-    for n, line in enumerate(pairs_path.read_text().splitlines(), 1):
+    for n, line in enumerate(lines, 1):
         if not line.strip():
             continue
         try:

@@ -152,7 +152,7 @@ def read_config(run: Path) -> dict:
         raise BadRun(f"run folder {run} does not exist")
     try:
         config = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
+    except (OSError, ValueError):       # ValueError: not JSON, or not even text (UnicodeDecodeError)
         raise BadRun(f"{run} is not a run folder of ours (no readable config.json)") from None
     if not isinstance(config, dict) or config.get("format") != RUN_FORMAT:
         raise BadRun(f"{run} is not a run folder of ours (config.json lacks the {RUN_FORMAT} marker)")

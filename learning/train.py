@@ -96,6 +96,19 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     return curves
 
 
+def _check_memory(n_images: int, size: int) -> None:
+    """Refuse, before loading, a training set the memory cannot hold (all images are decoded at once)."""
+    import os
+    need = n_images * size * size * 3 * 5      # the uint8 images, and a float32 copy as the models see them
+    try:
+        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError):
+        return
+    if need > 0.8 * free:
+        raise BadInput(f"{n_images} images of {size}x{size} px need {need / 1e9:.1f} GB in memory and "
+                       f"{free / 1e9:.1f} GB are free: choose a smaller input size", "image_size")
+
+
 def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progress: bool = True,
               allow_incomplete: bool = False) -> dict:
     """Dataset folder -> trained model -> complete run folder.  Returns a summary."""
@@ -107,6 +120,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     split = resolve_split(data)
     pairs = load_pairs(split, allow_incomplete)     # first: is it a whole dataset at all
     check_run_output(out, force, inputs=(split.parent if split.name == "train" else split, split))
+    _check_memory(len(pairs.paths), cfg.image_size)
     cfg = cfg.resolved(pairs.meta.get("task", ""))
     cfg.check()
     from learning.models.encode import encode

@@ -255,3 +255,11 @@ def test_a_stretched_frame_is_refused_or_planned_right(world, tmp_path, capsys):
         assert "framing" in err or "no known state" in err, err
     else:
         assert reaches(BM, "110100100", "101100100", json.loads(stdout)["actions"])
+
+
+def test_a_run_file_that_is_not_even_text_is_refused(world, tmp_path, capsys):
+    run = tmp_path / "run"
+    shutil.copytree(world / "run", run)
+    (run / "config.json").write_bytes(b"\x80\x04\x95 a pickle, not JSON")
+    code, _, err = _run(capsys, "evaluate", "--run", run, "--data", world / "data", "--queries", "5")
+    assert code == 2 and "config.json" in err and len(message_lines(err)) == 1, err

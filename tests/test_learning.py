@@ -235,7 +235,7 @@ def test_train_never_deletes_what_it_did_not_make(data, tmp_path):
 
 
 @pytest.mark.parametrize("flags,words", [
-    (["--lr", "-1"], "learning rate"), (["--lr", "nan"], "learning rate"), (["--image-size", "7"], "at least 16"),
+    (["--lr", "-1"], "learning rate"), (["--lr", "nan"], "learning rate"), (["--image-size", "7"], "from 16 to 1024"), (["--image-size", "100000"], "from 16 to 1024"),
     (["--tau", "0"], "temperature"), (["--min-cluster-size", "0"], "cluster size"),
     (["--warmup", "2"], "warm-up"), (["--radius-scale", "0"], "--radius-scale"),
 ])
