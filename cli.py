@@ -424,11 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _flag_of(command: str, field: str | None) -> str | None:
+def _flag_of(parser: argparse.ArgumentParser, command: str, field: str | None) -> str | None:
     """The command-line flag of a setting (`BadInput.field`), so that an error names what to change."""
     if field is None:
         return None
-    parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices[command]
     return next((a.option_strings[0] for a in sub._actions if a.dest == field and a.option_strings), None)
 
@@ -438,8 +437,9 @@ def _interrupt(signum, frame):
 
 
 def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
     except SystemExit as done:              # --help (0) or a usage error, already said in one line (2)
         return int(done.code or 0)
     import logging
@@ -451,18 +451,18 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("PYTHONWARNINGS", "ignore:resource_tracker:UserWarning")
     status = _status_timer(args)
     try:
-        return args.func(args) or exit_code(None)
+        try:
+            return args.func(args) or exit_code(None)
+        finally:
+            status.cancel()         # before anything below is said: no status line after the outcome
     except BadInput as e:           # bad input or a refusal, from any layer
-        status.cancel()
-        flag = _flag_of(args.command, e.field)
+        flag = _flag_of(parser, args.command, e.field)
         print(f"error: {e}" + (f" ({flag})" if flag and flag not in str(e) else ""), file=sys.stderr)
         return exit_code(e)
     except KeyboardInterrupt as e:
-        status.cancel()
         print("\ninterrupted", file=sys.stderr)      # on a line of its own, after a progress bar
         return exit_code(e)
     except Exception as e:  # an internal failure: one line, the traceback on request
-        status.cancel()
         if os.environ.get("VTP_DEBUG"):
             raise
         if isinstance(e, MemoryError):      # settings bigger than this machine: say so, exit 2
@@ -474,8 +474,6 @@ def main(argv: list[str] | None = None) -> int:
             return exit_code(e)
         print(f"internal error: {type(e).__name__}: {e} (set VTP_DEBUG=1 for the traceback)", file=sys.stderr)
         return exit_code(e)
-    finally:
-        status.cancel()
 
 
 if __name__ == "__main__":

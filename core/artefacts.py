@@ -121,12 +121,18 @@ def check_output_folder(out: str | Path, kind: str, replace: bool, inputs: tuple
         raise BadInput(f"the {what} {out} is a {kind} folder already; pass --force to replace it")
 
 
-def check_writable(path: str | Path, what: str = "output") -> None:
-    """The folder `path`, or the nearest existing folder above it, takes a new file (really tried: root
-    passes os.access everywhere)."""
+def nearest_existing(path: str | Path) -> Path:
+    """`path`, or the nearest folder above it that exists (where an output not yet made will go)."""
     probe = Path(path)
     while not probe.exists():
         probe = probe.parent
+    return probe
+
+
+def check_writable(path: str | Path, what: str = "output") -> None:
+    """The folder `path`, or the nearest existing folder above it, takes a new file (really tried: root
+    passes os.access everywhere)."""
+    probe = nearest_existing(path)
     if not probe.is_dir():
         raise BadInput(f"cannot write the {what} {path}: {probe} is a file")
     try:

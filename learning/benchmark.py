@@ -109,8 +109,7 @@ def write_benchmark_manifest(out: Path) -> None:
     """OUT/manifest.json of kind benchmark: its tables, figures and runs, so a rerun may continue it."""
     from core import artefacts
     out.mkdir(parents=True, exist_ok=True)
-    artefacts.write_manifest(out, "benchmark", [p.relative_to(out).as_posix() for p in
-                                                (out / "table.md", out / "table.csv", out / "tsne.png")])
+    artefacts.write_manifest(out, "benchmark", ["table.md", "table.csv", "tsne.png"])
 
 
 def check_ray_address(address: str, timeout_s: float = 3.0) -> None:

@@ -228,9 +228,7 @@ BYTES_PER_IMAGE_256 = 16_000    # a rendered 256x256 PNG is about 15 KB (BM_st: 
 def _check_disk_space(out: Path, config: CollectConfig) -> None:
     """Refuse a collection the disk cannot hold, before hours of rendering end in a full disk."""
     import shutil
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
+    probe = artefacts.nearest_existing(out)
     images = sum(config.tuples(split) + 1 for split in SPLITS if config.tuples(split))
     need = images * BYTES_PER_IMAGE_256 * (config.size / 256) ** 2
     free = shutil.disk_usage(probe).free
