@@ -125,9 +125,9 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
                           f"({what}?): the model cannot read it with confidence")
 
 
-# Chosen on the validation splits of the defaults' datasets (120 images a task): none of the renders, their
-# JPEG 70, noisy or 0.8-exposure copies refused; 98-100 % of red-blue swaps and 86-100 % of +-30 degree hue
-# turns refused (docs/results.md).
+# Chosen on the validation splits of the defaults' datasets (120 images a task; benchmarks/colour_check.py):
+# no render, JPEG 70 or 0.8-exposure copy refused, 0-2 % of noise-sigma-8 copies; 98-100 % of red-blue swaps
+# and 86-100 % of +-30 degree hue turns refused (docs/results.md).
 COLOUR_RATIO = 3.0              # the undone picture must be this much nearer the training images ...
 COLOUR_FLOOR_QUANTILE = 0.9     # ... and the picture itself farther than 90 % of the training images are
 
