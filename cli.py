@@ -73,10 +73,13 @@ def cmd_render(args) -> None:
     checks.one_of(view, rules.views, "view", f"view of {args.task}")
     from scenes.layout import check_distractors
     check_distractors(args.task, args.distractors)
-    checks.whole_between(args.size, 32, 1024, "size", "image size in pixels")
+    height = args.size if args.height is None else args.height
+    width = height if args.width is None else args.width
+    checks.whole_between(height, 32, 4096, "height" if args.height is not None else "size", "image height in pixels")
+    checks.whole_between(width, 32, 4096, "width", "image width in pixels")
     out = checks.output_file(args.out, (".png",), "out", "output image")
     from scenes.observe import Renderer, render_seeded
-    rgb, factors = render_seeded(Renderer(args.task), args.state, view, args.seed, args.distractors, args.size)
+    rgb, factors = render_seeded(Renderer(args.task), args.state, view, args.seed, args.distractors, height, width)
     try:
         write_png(out, rgb, {**MADE_BY, "task": args.task, "state": args.state, "view": view, "seed": args.seed,
                              "distractors": args.distractors, "factors": json.dumps(factors.to_dict())})
@@ -108,7 +111,8 @@ def cmd_train(args) -> None:
     settings = {k: getattr(args, k) for k in ("latent_dim", "image_size", "batch_size", "lr", "beta", "alpha", "gamma",
                                               "d_m", "tau", "warmup", "stages", "channels", "base_channels",
                                               "min_cluster_size", "min_samples", "cluster_selection",
-                                              "min_edge_support", "radius_scale", "deterministic_actions")
+                                              "min_edge_support", "radius_scale", "deterministic_actions",
+                                              "record_labels", "jitter")
                 if getattr(args, k) is not None}
     cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
                       latent_relu=args.latent_relu, **settings)
@@ -309,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=_seed, default=0, help="draws every task-irrelevant factor")
     s.add_argument("--distractors", type=int, default=0, help="shelf distractors that may appear (0-5)")
     s.add_argument("--size", type=int, default=defaults.IMAGE_PX, help=f"image side in pixels ({defaults.IMAGE_PX})")
+    s.add_argument("--width", type=int, help="frame width in pixels (default: the height); the vertical field of "
+                                             "view stays the view's, so a wider frame shows more at the sides")
+    s.add_argument("--height", type=int, help="frame height in pixels (default: --size)")
     s.add_argument("--out", required=True, help="FILE.png")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_render)
@@ -352,10 +359,13 @@ def build_parser() -> argparse.ArgumentParser:
         g.add_argument(flag, type=kind, help=_training_help(name))
     r = s.add_argument_group("the roadmap")
     r.add_argument("--min-samples", type=int, help="HDBSCAN min_samples (default: = the min cluster size)")
-    r.add_argument("--cluster-selection", choices=("eom", "leaf"), help="HDBSCAN cluster_selection_method (eom)")
+    r.add_argument("--cluster-selection", choices=("eom", "leaf", "records"),
+                   help=_training_help("cluster_selection"))
     r.add_argument("--min-edge-support", type=int, help=_training_help("min_edge_support"))
     r.add_argument("--radius-scale", type=float, help=_training_help("radius_scale"))
     r.add_argument("--deterministic-actions", type=_on_off, metavar="on|off", help=_training_help("deterministic_actions"))
+    g.add_argument("--record-labels", type=_on_off, metavar="on|off", help=_training_help("record_labels"))
+    g.add_argument("--jitter", type=_on_off, metavar="on|off", help=_training_help("jitter"))
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_train)

@@ -77,7 +77,8 @@ def rebuild_roadmap(run: Path, hyper: dict) -> None:
     rm = Roadmap.fit(enc["z"], enc["pairs"], enc["actions"], hyper["min_cluster_size"], metric_for(config["model"]),
                      min_samples=hyper["min_samples"], selection=hyper["cluster_selection"],
                      min_support=hyper["min_edge_support"], deterministic=hyper["deterministic_actions"],
-                     radius_scale=hyper["radius_scale"])
+                     radius_scale=hyper["radius_scale"],
+                     record_keys=enc["record_keys"] if "record_keys" in enc.files else None)
     rm.save(run)
     config["hyperparameters"].update({k: hyper[k] for k in ROADMAP_KEYS})
     config["roadmap"] = {"nodes": rm.n_nodes, "edges": rm.n_edges, "seconds": time.perf_counter() - t0,

@@ -93,6 +93,7 @@ def main():
     task = config["task"]
     enc = np.load(run / "encodings.npz", allow_pickle=False)
     z, pairs, actions = enc["z"], enc["pairs"], enc["actions"]
+    record_keys = enc["record_keys"] if "record_keys" in enc.files else None
     train_dir = Path(args.train) if args.train else (data / "train" if (data / "train").exists() else training_split(run, config))
     s_train = load_states(train_dir)
     train_states = [s_train[q] for q in enc["images"]]
@@ -118,7 +119,7 @@ def main():
                                   for b in args.support.split(",") for c in args.deterministic.split(",")]:
                 t0 = time.perf_counter()
                 rm = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
-                                  min_support=sup, deterministic=det)
+                                  min_support=sup, deterministic=det, record_keys=record_keys)
                 fit_s = time.perf_counter() - t0
                 if rm.n_nodes == 0:
                     print(f"{m:<2} {ms:<2} {sel:<4} {sup:<3}  {int(det)}  no clusters (all noise)", flush=True)
@@ -149,7 +150,7 @@ def main():
                     print(text, flush=True)
                 for scale in [float(x) for x in args.radius_scale.split(",") if x]:
                     rs = Roadmap.fit(z, pairs, actions, m, metric, min_samples=ms or None, selection=sel,
-                                     min_support=sup, deterministic=det, radius_scale=scale)
+                                     min_support=sup, deterministic=det, radius_scale=scale, record_keys=record_keys)
                     ps = planning_scores(rs, truth, z_hold, hold_states, task, args.queries, 0)
                     scaled, _ = nearest_ratio(z_hold, rs, metric)
                     text = (f"      radius scale {scale}: % any {ps['pct_any']:.1f}, refused {ps['pct_refused']:.1f} %, "

@@ -32,14 +32,21 @@ TRAINING = {
     "d_m_siamese": (0.5, 0.5, "PC-Siamese minimum action-pair distance (PC-AE/PC-VAE: measured from the plain model)"),
     "channels": (16, None, "Siamese conv channels"),
     "tau": (0.1, None, "NT-Xent temperature (not stated in the paper; one of SimCLR's values)"),
+    "record_labels": (True, False, "CE-Siamese asks the robot's action records which images show the same state "
+                                    "(learning/record_labels.py) instead of taking every other image as a negative"),
+    "jitter": (True, False, "Siamese inputs get camera jitter (learning/augment.py): exposure, noise, blur, "
+                             "shift, roll, zoom"),
     "latent_relu": (False, True, "ReLU on the Siamese latent (the paper's FC(x4, 12, relu)); it collapses NT-Xent"),
     "min_cluster_size": (5, 5, "HDBSCAN m of the roadmap (the paper: 5 in simulation, 2 on real data)"),
+    "cluster_selection": ("records", "eom", "how the roadmap's nodes are found: records (one node per occupancy the "
+                                            "robot's action records settle, HDBSCAN eom for the rest), eom or leaf "
+                                            "(HDBSCAN alone)"),
     "min_edge_support": (1, 1, "action pairs a roadmap edge needs; 2 removed BM_st's shortcut edges as well as "
                                "deterministic_actions at 10000-20000 tuples but cut most edges at 2500"),
     "deterministic_actions": (True, False, "of a node's edges with the same recorded action keep only the best "
                                            "supported (BM_st, 20000 tuples: c_e 0.97 -> 1.00, % any 81 -> 99.5)"),
-    "radius_scale": (2.5, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
-                                "centre (2.0 refused 1 % of BS_f's own holdout images)"),
+    "radius_scale": (4.0, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
+                                "centre (2.5 refused 0.9-2.3 % of the val queries of BS_f and BM_st at 2500 tuples)"),
 }
 
 

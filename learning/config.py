@@ -42,10 +42,12 @@ class TrainConfig:
     pool: int | None = None            # Siamese final max-pool; None: 7 x image_size / 256 (the paper's 7 at 256 px)
     tau: float = training("tau")
     latent_relu: bool = training("latent_relu")
+    record_labels: bool = training("record_labels")
+    jitter: bool = training("jitter")
     # the roadmap
     min_cluster_size: int = training("min_cluster_size")
     min_samples: int | None = None     # HDBSCAN min_samples; None: = min_cluster_size (HDBSCAN's default)
-    cluster_selection: str = "eom"     # HDBSCAN cluster_selection_method, "eom" or "leaf"
+    cluster_selection: str = training("cluster_selection")   # "records" (roadmap.py), or HDBSCAN's "eom" / "leaf"
     min_edge_support: int = training("min_edge_support")
     deterministic_actions: bool = training("deterministic_actions")
     radius_scale: float = training("radius_scale")
@@ -86,7 +88,7 @@ class TrainConfig:
         for name in ("beta", "alpha", "gamma"):
             checks.non_negative(getattr(self, name), name, name)
         checks.between(self.warmup, 0.0, 1.0, "warmup", "warm-up share")
-        checks.one_of(self.cluster_selection, ("eom", "leaf"), "cluster_selection", "cluster selection")
+        checks.one_of(self.cluster_selection, ("eom", "leaf", "records"), "cluster_selection", "cluster selection")
         checks.one_of(self.device, ("auto", "cpu", "cuda"), "device", "device")
         if self.device == "cuda":
             import torch

@@ -29,3 +29,27 @@ def reconstruction(x: torch.Tensor, x_hat: torch.Tensor) -> torch.Tensor:
 
 def kl_standard_normal(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
     return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(dim=1)).mean()
+
+
+def nt_xent_records(z_i: torch.Tensor, z_j: torch.Tensor, tau: float, l_i: torch.Tensor,
+                    l_j: torch.Tensor) -> torch.Tensor:
+    """NT-Xent that asks the robot's records (`learning.record_labels`) who is who, instead of guessing.
+
+    l_*: (N, C) cell labels, 1 / 0 / -1 unknown.  Two images whose known cells all agree and are all known
+    show the same state: both are positives of each other (as the pair itself is), not negatives.  Every
+    other image is a negative, as in plain NT-Xent.  With 12 states a batch of 64 pairs holds ~5 other
+    pairs of each state, which plain NT-Xent pushes apart.  With nothing known it is plain NT-Xent.
+    """
+    z = F.normalize(torch.cat([z_i, z_j]), dim=1, eps=1e-8)
+    labels = torch.cat([l_i, l_j])
+    n = z_i.shape[0]
+    known = labels >= 0
+    full = known.all(dim=1)
+    same = full[:, None] & full[None, :] & (labels[:, None, :] == labels[None, :, :]).all(dim=2)
+    eye = torch.eye(2 * n, dtype=torch.bool, device=z.device)
+    partner = eye.roll(n, dims=1)
+    positive = (same | partner) & ~eye
+    sim = (z @ z.t() / tau).masked_fill(eye, float("-inf"))
+    log_prob = sim - torch.logsumexp(sim, dim=1, keepdim=True)
+    log_prob = log_prob.masked_fill(~positive, 0.0)
+    return (-(log_prob.sum(dim=1) / positive.sum(dim=1))).mean()

@@ -65,6 +65,25 @@ def _one_target_per_action(edges: dict) -> dict:
     return {uv: e for uv, e in edges.items() if frozenset(uv) not in losers}
 
 
+def _record_clusters(points: np.ndarray, record_keys: np.ndarray | None, min_cluster_size: int,
+                     min_samples: int | None, hdb_metric: str) -> np.ndarray:
+    """One cluster per settled occupancy; HDBSCAN (eom) over the rest, numbered after them."""
+    import hdbscan
+    from core.errors import BadInput
+    if record_keys is None or len(record_keys) != len(points):
+        raise BadInput("clustering by records needs the records' occupancy of every training image")
+    keys = np.asarray(record_keys)
+    known = keys >= 0
+    labels = np.full(len(points), -1, dtype=np.int64)
+    _, labels[known] = np.unique(keys[known], return_inverse=True)
+    rest = np.flatnonzero(~known)
+    if len(rest) > min_cluster_size:
+        extra = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, min_samples=min_samples,
+                                metric=hdb_metric).fit_predict(points[rest])
+        labels[rest[extra >= 0]] = extra[extra >= 0] + labels.max() + 1
+    return labels
+
+
 @dataclass
 class Refusal:
     which: str          # "start" or "goal"
@@ -106,11 +125,16 @@ class Roadmap:
             min_cluster_size: int = training("min_cluster_size"),
             metric: str = "l2", min_samples: int | None = None, selection: str = "eom",
             min_support: int = training("min_edge_support"),
-            deterministic: bool = training("deterministic_actions"), radius_scale: float = RADIUS_SCALE) -> "Roadmap":
+            deterministic: bool = training("deterministic_actions"), radius_scale: float = RADIUS_SCALE,
+            record_keys: np.ndarray | None = None) -> "Roadmap":
         """z: (N, d) encodings of the training images; pairs: (M, 3) i, j, s; actions: (M, 2) pick, place.
 
         `min_samples` (HDBSCAN's k of the core distance; None: = min_cluster_size) and `selection`
         ("eom" or "leaf", HDBSCAN's cluster_selection_method) tune the clustering beyond m.
+        `selection` "records": the images whose occupancy the robot's records settle
+        (`record_keys`, `learning.record_labels.state_keys`) form one node per occupancy, however few
+        they are (density cannot split two touching states the records tell apart, nor drop a state seen
+        three times); HDBSCAN clusters only the images the records leave open.
         `min_support`: an edge needs at least this many action pairs (one pair can be a single
         mis-clustered image rather than a transition).
         `deterministic`: actions are deterministic (one action from one state leads to one state), so where
@@ -120,8 +144,11 @@ class Roadmap:
         z = np.asarray(z, dtype=np.float64)
         hdb_metric = {"l1": "manhattan", "l2": "euclidean", "cosine": "euclidean"}[metric]
         points = z / np.maximum(np.linalg.norm(z, axis=1, keepdims=True), 1e-12) if metric == "cosine" else z
-        labels = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, min_samples=min_samples, metric=hdb_metric,
-                                 cluster_selection_method=selection).fit_predict(points)
+        if selection == "records":
+            labels = _record_clusters(points, record_keys, min_cluster_size, min_samples, hdb_metric)
+        else:
+            labels = hdbscan.HDBSCAN(min_cluster_size=min_cluster_size, min_samples=min_samples, metric=hdb_metric,
+                                     cluster_selection_method=selection).fit_predict(points)
         n_nodes = int(labels.max()) + 1 if len(labels) else 0
         centers = np.stack([z[labels == k].mean(axis=0) for k in range(n_nodes)]) if n_nodes else np.zeros((0, z.shape[1]))
         spread = np.array([np.percentile(distances(z[labels == k], centers[k:k + 1], metric)[:, 0], 95)

@@ -45,8 +45,11 @@ def sees_augmented_tuples(cfg: TrainConfig, pairs: np.ndarray, n_images: int) ->
     return not np.array_equal(plain, augmented)
 
 
-def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device, progress: bool = True) -> list[dict]:
-    """Train `model` on (i, j, s, augmented) tuples over `images`; returns one curve row per epoch."""
+def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device, progress: bool = True,
+        cell_labels: np.ndarray | None = None) -> list[dict]:
+    """Train `model` on (i, j, s, augmented) tuples over `images`; returns one curve row per epoch.
+
+    `cell_labels` (`learning.record_labels`) go to a model that asks for them (`uses_cell_labels`)."""
     import torch
     from learning.models.autoencoder import mean_action_distance
     from learning.models.encode import encode, to_tensor
@@ -79,7 +82,11 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
             x_i = to_tensor(images[batch[:, 0]], device)
             x_j = to_tensor(images[batch[:, 1]], device)
             s = torch.from_numpy(batch[:, 2]).to(device)
-            loss, parts = model.loss(x_i, x_j, s, epoch)
+            labels = {}
+            if cell_labels is not None and getattr(model, "uses_cell_labels", False):
+                labels = {"l_i": torch.from_numpy(cell_labels[batch[:, 0]]).to(device),
+                          "l_j": torch.from_numpy(cell_labels[batch[:, 1]]).to(device)}
+            loss, parts = model.loss(x_i, x_j, s, epoch, **labels)
             optimiser.zero_grad(set_to_none=True)
             loss.backward()
             optimiser.step()
@@ -131,13 +138,24 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     t_load = time.perf_counter() - t0
     tuples = training_tuples(pairs.pairs, len(images), cfg.augment, reverse=True, seed=cfg.seed)
     model = make_model(cfg)
+    extra = {}
+    labels = None
+    if cfg.record_labels or cfg.cluster_selection == "records":
+        from learning import record_labels
+        from scenes.rules import get_task
+        labels = record_labels.cell_labels(pairs.pairs, pairs.actions, len(images),
+                                           get_task(pairs.meta["task"]).n_cells)
+        extra["record_labels"] = record_labels.summary(labels)
     t0 = time.perf_counter()
-    curves = fit(model, images, tuples, cfg, device, progress)
+    curves = fit(model, images, tuples, cfg, device, progress, cell_labels=labels if cfg.record_labels else None)
     t_train = time.perf_counter() - t0
     z = encode(model, images, device)
     actions = pairs.actions
     encodings = {"z": z, "images": np.array(pairs.paths), "pairs": pairs.pairs, "actions": actions}
-    extra = {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
+    if labels is not None:
+        from learning.record_labels import state_keys
+        encodings["record_keys"] = state_keys(labels)
+    extra |= {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
              "tuples": {"dataset": int(len(pairs.pairs)), "training": int(len(tuples)),
                         "augmented": int(tuples[:, 3].sum())}}
     from learning.roadmap import Roadmap, metric_for
@@ -145,7 +163,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     roadmap = Roadmap.fit(z, pairs.pairs, actions, cfg.min_cluster_size, metric_for(cfg.model),
                           min_samples=cfg.min_samples, selection=cfg.cluster_selection,
                           min_support=cfg.min_edge_support, deterministic=cfg.deterministic_actions,
-                          radius_scale=cfg.radius_scale)
+                          radius_scale=cfg.radius_scale, record_keys=encodings.get("record_keys"))
     extra["roadmap"] = {"nodes": roadmap.n_nodes, "edges": roadmap.n_edges, "seconds": time.perf_counter() - t0,
                         "noise_share": float((roadmap.labels < 0).mean())}
     write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra,

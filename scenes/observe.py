@@ -170,13 +170,14 @@ class Renderer:
         for i, body in enumerate(self.world.appearance.get("table", []) + self.world.appearance.get("background", [])):
             self.world.plant.SetFreeBodyPose(self.plant_context, body, _parked(60 + i))
 
-    def _camera(self, rig: int, size: int, fov_y_deg: float):
+    def _camera(self, rig: int, size: int, fov_y_deg: float, width: int | None = None):
         from pydrake.geometry import ClippingRange, ColorRenderCamera, RenderCameraCore
         from pydrake.math import RigidTransform
         from pydrake.systems.sensors import CameraInfo
-        key = (rig, size, fov_y_deg)
+        width = width or size
+        key = (rig, size, fov_y_deg, width)
         if key not in self._cameras:
-            core = RenderCameraCore(self.world.renderers[rig], CameraInfo(size, size, np.deg2rad(fov_y_deg)),
+            core = RenderCameraCore(self.world.renderers[rig], CameraInfo(width, size, np.deg2rad(fov_y_deg)),
                                     ClippingRange(0.02, 12.0), RigidTransform())
             self._cameras[key] = ColorRenderCamera(core, False)
         return self._cameras[key]
@@ -209,14 +210,18 @@ class Renderer:
                 plant.SetFreeBodyPose(self.plant_context, bodies[chosen], RigidTransform())
                 self._appearance[kind] = chosen
 
-    def render(self, state: str, factors: Factors, size: int = DEFAULT_SIZE) -> np.ndarray:
-        """An RGB uint8 image (size x size x 3) of `state` seen with `factors`."""
+    def render(self, state: str, factors: Factors, size: int = DEFAULT_SIZE, width: int | None = None) -> np.ndarray:
+        """An RGB uint8 image (size x width x 3, width = size unless given) of `state` seen with `factors`.
+
+        The vertical field of view is the view's whatever the frame's shape: a wider frame shows more at
+        the sides, as a wider sensor behind the same lens would, and its centre square is the square render.
+        """
         get_task(self.task).check_state(state)
         self.set_scene(state, factors)
         cam = self.world.layout.cameras[factors.view]
         X_WC = look_at(np.add(cam.eye, factors.eye_offset), np.add(cam.target, factors.target_offset))
         query = self.world.scene_graph.get_query_output_port().Eval(self.sg_context)
-        image = query.RenderColorImage(self._camera(factors.rig, size, cam.fov_y_deg),
+        image = query.RenderColorImage(self._camera(factors.rig, size, cam.fov_y_deg, width),
                                        self.world.scene_graph.world_frame_id(), X_WC)
         rgb = np.ascontiguousarray(np.asarray(image.data)[:, :, :3])
         return postprocess(rgb, factors, size)
@@ -237,6 +242,6 @@ def postprocess(rgb: np.ndarray, factors: Factors, size: int) -> np.ndarray:
 
 
 def render_seeded(renderer: Renderer, state: str, view: str, seed: int, distractors: int = 0,
-                  size: int = DEFAULT_SIZE) -> tuple[np.ndarray, Factors]:
+                  size: int = DEFAULT_SIZE, width: int | None = None) -> tuple[np.ndarray, Factors]:
     factors = sample_factors(renderer.task, state, view, np.random.default_rng(seed), distractors)
-    return renderer.render(state, factors, size), factors
+    return renderer.render(state, factors, size, width), factors

@@ -77,6 +77,19 @@ def test_render_cli_writes_png_with_state_chunks(tmp_path):
     assert read_rgb(out).shape == (80, 80, 3)
 
 
+def test_a_wider_frame_shows_more_at_the_sides_and_its_centre_square_is_the_square_render(renderers):
+    """`render --width W --height H`: the same vertical field of view, so the centre H x H crop is the scene
+    the H x H render shows (the rule `plan` reads a non-square frame by)."""
+    from scenes.observe import render_seeded
+    r = renderers("box_stacking")
+    square, _ = render_seeded(r, "110100100", "front", 4, size=120)
+    wide, _ = render_seeded(r, "110100100", "front", 4, size=120, width=160)
+    assert wide.shape == (120, 160, 3)
+    centre = wide[:, 20:140].astype(float)
+    assert np.abs(centre - square).mean() < 2.0
+    assert np.abs(wide[:, :120].astype(float) - square).mean() > 5.0
+
+
 def test_tasks_cli_json():
     r = run_cli("tasks", "--json")
     assert r.returncode == 0
