@@ -56,6 +56,7 @@ def training(name: str):
 
 
 RADIUS_SCALE = training("radius_scale")
+COLLAPSE_SHARE = 0.8            # a roadmap with fewer nodes than this share of the states the records tell apart collapsed
 
 # -- evaluation and the comparison --------------------------------------------------
 QUERIES = 1000                  # random start/goal holdout pairs of the planning metrics (the paper's 1000)

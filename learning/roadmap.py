@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.defaults import MAX_PATHS, RADIUS_SCALE, training
+from core.defaults import COLLAPSE_SHARE, MAX_PATHS, RADIUS_SCALE, training
 
 ROADMAP_VERSION = 1
 
@@ -63,6 +63,11 @@ def _one_target_per_action(edges: dict) -> dict:
             best[key] = v
     losers = {frozenset(uv) for uv, e in edges.items() if best[(uv[0], e["action"])] != uv[1]}
     return {uv: e for uv, e in edges.items() if frozenset(uv) not in losers}
+
+
+def collapsed(n_nodes: int, states_seen: int | None) -> bool:
+    """Whether a roadmap merged states: fewer nodes than COLLAPSE_SHARE of the states the records tell apart."""
+    return bool(states_seen) and n_nodes < COLLAPSE_SHARE * states_seen
 
 
 def _record_clusters(points: np.ndarray, record_keys: np.ndarray | None, min_cluster_size: int,

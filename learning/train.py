@@ -158,7 +158,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     extra |= {"train_seconds": t_train, "load_seconds": t_load, "device": str(device),
              "tuples": {"dataset": int(len(pairs.pairs)), "training": int(len(tuples)),
                         "augmented": int(tuples[:, 3].sum())}}
-    from learning.roadmap import Roadmap, metric_for
+    from learning.roadmap import Roadmap, collapsed, metric_for
     t0 = time.perf_counter()
     roadmap = Roadmap.fit(z, pairs.pairs, actions, cfg.min_cluster_size, metric_for(cfg.model),
                           min_samples=cfg.min_samples, selection=cfg.cluster_selection,
@@ -166,6 +166,13 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
                           radius_scale=cfg.radius_scale, record_keys=encodings.get("record_keys"))
     extra["roadmap"] = {"nodes": roadmap.n_nodes, "edges": roadmap.n_edges, "seconds": time.perf_counter() - t0,
                         "noise_share": float((roadmap.labels < 0).mean())}
+    seen = extra.get("record_labels", {}).get("states_seen")
+    if collapsed(roadmap.n_nodes, seen):
+        import sys
+        extra["roadmap"]["collapsed"] = True
+        print(f"warning: the roadmap has {roadmap.n_nodes} nodes for the {seen} states the action records tell "
+              f"apart: the encoder or the clustering merged states (plans from this run will be wrong); try "
+              f"--cluster-selection records", file=sys.stderr)
     write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra,
               roadmap=roadmap)
     return {"run": str(out), "model": cfg.model, "epochs": cfg.epochs, "train_seconds": t_train,

@@ -99,3 +99,19 @@ def test_ce_siamese_with_jitter_also_learns_the_images_only_action_pairs_hold(ji
     rows = SiameseModel(TrainConfig(model="ce-siamese", jitter=jitter)).select_tuples(training_tuples(pairs, 5))
     assert (rows[:, 2] == 1).all()
     assert set(rows[:, :2].ravel()) == ({0, 1, 2, 3, 4} if jitter else {0, 1, 3, 4})
+
+
+def test_the_collapse_guard_flags_a_roadmap_that_merges_states_the_records_tell_apart():
+    """Two blobs of encodings, the records split one in half: density finds two nodes, the records three."""
+    from learning.roadmap import Roadmap, collapsed
+    rng = np.random.default_rng(0)
+    z = np.concatenate([rng.normal(0, 0.05, (40, 2)), rng.normal(3, 0.05, (40, 2))])
+    keys = np.where(np.arange(80) >= 40, 12, np.where(z[:, 0] < 0, 5, 9))
+    pairs = np.array([(k, k + 1, 1) for k in range(0, 38, 2)] + [(k, k + 1, 1) for k in range(40, 78, 2)]
+                     + [(0, 40, 0)])
+    actions = np.array([(-1, -1)] * 38 + [(0, 1)])
+    density = Roadmap.fit(z, pairs, actions, 5, "l2", selection="eom")
+    records = Roadmap.fit(z, pairs, actions, 5, "l2", selection="records", record_keys=keys)
+    assert records.n_nodes == 3 and density.n_nodes == 2
+    assert collapsed(density.n_nodes, 3) and not collapsed(records.n_nodes, 3)
+    assert not collapsed(1, None)              # no records: nothing to compare with
