@@ -368,7 +368,7 @@ def case_interrupt(fx: Fixture, rng, n: int) -> dict:
         argv = ["benchmark", "--task", "box_manipulation", "--views", "top", "--pairs", "200", "--holdout", "20",
                 "--models", "pca,ae", "--epochs", "50", "--workers", "2", "--out", str(out)]
     proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), *argv],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=fx.tmp,
                             start_new_session=True)
     time.sleep(after)
     os.killpg(proc.pid, sig) if sig == signal.SIGINT else proc.send_signal(sig)   # Ctrl-C reaches the group
@@ -410,6 +410,7 @@ def main() -> int:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         fx = Fixture(Path(tmp))
+        os.chdir(tmp)           # a fuzzed relative --out ("abc", "-1") lands in the scratch folder, not the repository
         kinds = ["interrupt"] * args.interrupts + list(rng.choice(["args", "artefact", "image"],
                                                                   size=args.cases - args.interrupts,
                                                                   p=[0.45, 0.2, 0.35]))
