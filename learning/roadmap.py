@@ -192,6 +192,16 @@ class Roadmap:
         k = int(d.argmin())
         return k, float(d[k])
 
+    def margin(self, z: np.ndarray) -> float:
+        """How clearly an encoding reads as its nearest node: 1 - d(nearest) / d(second nearest), in [0, 1].
+
+        0: half-way between two nodes (the image could show either state); 1: on its node.
+        """
+        if self.n_nodes < 2:
+            return 1.0
+        d = np.sort(distances(np.asarray(z, dtype=np.float64)[None, :], self.centers, self.metric)[0])
+        return float(1.0 - d[0] / max(d[1], 1e-12))
+
     def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = MAX_PATHS,
              avoid: Mapping | None = None) -> Plan | Refusal | None:
         """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable.

@@ -83,9 +83,14 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
         _note_resizing(run, (start, goal), notes)
         with timings.phase("encode_s"):
             z = run.encode([start.rgb, goal.rgb])
+        try:
             _check_framing(run, z, (start, goal))
-        with timings.phase("roadmap_s"):
-            found = _paths(run, z, (start, goal), repairs)
+            _check_reading(run, z, (start, goal))
+            with timings.phase("roadmap_s"):
+                found = _paths(run, z, (start, goal), repairs)
+        except Refused as refusal:             # the run was chosen: plan.json says why, and how sure each reading was
+            _write_refusal(Path(options.out), run, z, str(refusal), notes, also)
+            raise
         report = _report(run, found, z, start, goal, repairs, options, notes)
         log(f"{run.task}: start node {found.start_node}, goal node {found.goal_node}, {len(found.paths)} shortest "
             f"path(s) of {len(found.actions[0])} action(s); start state {report.start_state['state']} "
@@ -164,6 +169,36 @@ def _check_framing(run: Run, z: np.ndarray, observations) -> None:
                           f"unclear; give a square image framed as the training images are")
 
 
+def _readings(run: Run, z: np.ndarray) -> dict:
+    """Each image's nearest node, its distance and radius, and how clearly it reads as that node (margin)."""
+    readings = {}
+    for role, zk in zip(("start", "goal"), z):
+        node, dist = run.roadmap.nearest(zk)
+        readings[role] = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node]),
+                          "margin": run.roadmap.margin(zk)}
+    return readings
+
+
+def _check_reading(run: Run, z: np.ndarray, observations) -> None:
+    """An image about as near two nodes could show either state: refuse rather than guess (a wrong plan is
+    worse than none).  The margin's floor, `core.defaults.MIN_READING_MARGIN`, was chosen on val splits."""
+    for (role, reading), obs in zip(_readings(run, z).items(), observations):
+        if reading["margin"] < defaults.MIN_READING_MARGIN:
+            raise Refused(f"{role} image {obs.path} reads almost as well as two states (margin {reading['margin']:.2f} "
+                          f"< {defaults.MIN_READING_MARGIN}): the tool cannot tell which it shows")
+
+
+def _write_refusal(out: Path, run: Run, z: np.ndarray, why: str, notes: list, also: tuple) -> None:
+    from pipeline.closed_loop import confidence
+    out.mkdir(parents=True, exist_ok=True)
+    artefacts.clear_artefact(out, "plan", keep=also)
+    doc = {"task": run.task, "run": str(run.path), "verdict": "refused", "stop_reason": why,
+           "actions": [], "confidence": confidence(run.roadmap, [], _readings(run, z), {}), "notes": notes}
+    doc["confidence"]["score"] = 0.0
+    atomic_write_json(out / "plan.json", doc)
+    artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(also))
+
+
 def _paths(run: Run, z: np.ndarray, observations, repairs):
     """The roadmap's shortest paths between the two images' nodes, avoiding edges that failed before."""
     from learning.roadmap import Refusal
@@ -182,10 +217,7 @@ def _paths(run: Run, z: np.ndarray, observations, repairs):
 def _report(run: Run, found, z, start: Observation, goal: Observation, repairs, options: PlanOptions,
             notes: list) -> PlanReport:
     from pipeline.closed_loop import confidence
-    observations = {}
-    for key, zk in (("start", z[0]), ("goal", z[1])):
-        node, dist = run.roadmap.nearest(zk)
-        observations[key] = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node])}
+    observations = _readings(run, z)
     believed = [n["believed_state"] for n in run.nodes]
     states = {role: {"state": believed[node], "source": f"believed ({role} node)" if believed[node] is not None
                      else f"undetermined ({role} node {node}: the action records do not settle its state)"}

@@ -237,3 +237,27 @@ def test_a_reused_output_folder_holds_only_the_new_plan(images, tmp_path, capsys
     code, _, err = _run(capsys, "plan", "--start", str(out / "storyboard.png"), "--goal", str(images / "goal.png"),
                         "--no-sim", "--out", str(out))     # an input the new plan would delete
     assert code == 2 and "previous plan" in err and (out / "storyboard.png").exists()
+
+
+def test_an_image_that_reads_as_two_states_is_refused_with_a_plan_json_saying_how_sure(images, tmp_path, capsys,
+                                                                                     monkeypatch):
+    """With the margin floor above every reading, the start is refused; plan.json keeps why and each margin."""
+    from core import defaults
+    monkeypatch.setattr(defaults, "MIN_READING_MARGIN", 1.01)
+    out = tmp_path / "p"
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--no-sim", "--out", str(out))
+    lines = [line for line in err.splitlines() if line.startswith("error")]
+    assert code == 2 and len(lines) == 1 and "reads almost as well as two states" in lines[0], err
+    doc = json.loads((out / "plan.json").read_text())
+    assert doc["verdict"] == "refused" and doc["actions"] == [] and doc["confidence"]["score"] == 0.0
+    assert 0.0 <= doc["confidence"]["observations"]["start"]["margin"] <= 1.0
+    assert "two states" in doc["stop_reason"]
+
+
+def test_the_reading_margin_is_one_on_a_node_and_zero_half_way_between_two():
+    from learning.roadmap import Roadmap
+    rm = Roadmap(centers=np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 5.0]]), radius=np.ones(3), labels=np.zeros(0))
+    assert rm.margin(np.array([0.0, 0.0])) == 1.0
+    assert abs(rm.margin(np.array([1.0, 0.0]))) < 1e-9
+    assert 0.0 < rm.margin(np.array([0.5, 0.0])) < 1.0

@@ -1,0 +1,75 @@
+"""Choose the reading-margin floor of `plan` on a validation split, under camera effects.
+
+For every image of the split and each camera effect of `benchmarks/camera_effects.py` that applies to a
+square image (JPEG 70, noise 4, exposure 0.8x / 1.2x, shift up to 6 px, roll 2 degrees), the run reads the
+image: its nearest roadmap node, and the margin 1 - d(nearest) / d(second nearest).  For each candidate
+floor it prints the share of images accepted with the wrong node's state (a wrong plan in the making) and
+the share refused.  The true states come from the split's pairs.jsonl and serve the scoring only.
+
+    .venv/bin/python benchmarks/reading_margin.py RUN DATA [--split val] [--floors 0,0.1,0.2,0.3,0.4,0.5]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from benchmarks.camera_effects import EFFECTS      # noqa: E402
+from learning.dataset import load_images, load_pairs   # noqa: E402
+from learning.run import load_planning_run           # noqa: E402
+
+
+def jpeg(rgb, rng):
+    import cv2
+    ok, data = cv2.imencode(".jpg", rgb[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, 70])
+    return cv2.imdecode(data, cv2.IMREAD_COLOR)[:, :, ::-1]
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run")
+    p.add_argument("data")
+    p.add_argument("--split", default="val")
+    p.add_argument("--floors", default="0,0.1,0.2,0.3,0.4,0.5")
+    p.add_argument("--seed", type=int, default=0)
+    args = p.parse_args()
+    run = load_planning_run(args.run)
+    split = Path(args.data) / args.split
+    pairs = load_pairs(split)
+    images = load_images(pairs, 256)
+    truth = {}
+    for line in (split / "pairs.jsonl").read_text().splitlines():
+        t = json.loads(line)
+        truth[t["i"]], truth[t["j"]] = t["state_i"], t["state_j"]
+    states = [truth[q] for q in pairs.paths]
+    believed = [n["believed_state"] for n in run.nodes]
+    effects = {name: f for name, f in EFFECTS.items() if f is not None or name in ("none", "jpeg70")}
+    effects["jpeg70"] = jpeg
+    floors = [float(x) for x in args.floors.split(",")]
+    rng = np.random.default_rng(args.seed)
+    print(f"{run.task}, {args.split}: {len(images)} images; per effect and floor: wrong-and-accepted % / refused %")
+    print("| effect | " + " | ".join(f"floor {f}" for f in floors) + " |")
+    print("|---" * (len(floors) + 1) + "|")
+    for name, change in effects.items():
+        seen = np.stack([change(rgb, rng) if change else rgb for rgb in images])
+        z = run.encode(list(seen))
+        nodes = [run.roadmap.nearest(zk) for zk in z]
+        margins = np.array([run.roadmap.margin(zk) for zk in z])
+        far = np.array([d > run.roadmap.radius[k] for k, d in nodes])
+        right = np.array([believed[k] == s for (k, _), s in zip(nodes, states)])
+        cells = []
+        for floor in floors:
+            refused = far | (margins < floor)
+            cells.append(f"{100 * np.mean(~refused & ~right):.2f} / {100 * np.mean(refused):.1f}")
+        print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
