@@ -13,16 +13,7 @@ py=.venv/bin/python
 models="${MODELS:-raw,pca,pc-siamese,ce-siamese}"
 mkdir -p "$out"
 for family in "${families[@]}"; do
-    case "$family" in
-        bm_t)  spec=(--task box_manipulation --views top) ;;
-        bm_s)  spec=(--task box_manipulation --views side) ;;
-        bm_st) spec=(--task box_manipulation --views top,side) ;;
-        bs_f)  spec=(--task box_stacking --views front) ;;
-        bs_d)  spec=(--task box_stacking --views front,left,right --different-views) ;;
-        sa_0d) spec=(--task shelf_arrangement --views front --distractors 0) ;;
-        sa_5d) spec=(--task shelf_arrangement --views front --distractors 5) ;;
-        *) echo "unknown family $family" >&2; exit 2 ;;
-    esac
+    spec=($($py benchmarks/families.py "$family"))
     $py cli.py collect "${spec[@]}" --pairs 2250 --val 250 --seed 21 --resume --workers 2 --out "$data/$family" >/dev/null
     $py benchmarks/family_table.py --data "$data/$family" --out "$data/tables/$family" --models "$models" \
         > "$data/tables/$family.log" 2>&1 || { echo "$family failed: $data/tables/$family.log" >&2; exit 1; }

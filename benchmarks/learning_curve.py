@@ -1,0 +1,95 @@
+"""How little data suffices: % any on the holdout against training tuples, per family, at the defaults.
+
+For each family and size N, `cli.py collect --pairs N --val 0 --seed SEED` (the holdout is the same for every
+N: its own seed and the paper's size), `cli.py train --model MODEL` with the defaults of this commit (chosen
+on the val splits of the budget tables), `cli.py evaluate` on the holdout (1000 queries).  One run a point
+(seed 0).  Finished points are reused, so a stopped run resumes.  Writes OUT/learning_curve.md, .csv and .png.
+
+    .venv/bin/python benchmarks/learning_curve.py --data DIR --out OUT [--families bs_f,sa_5d,bm_st]
+        [--sizes 500,1000,2500,5000] [--model ce-siamese] [--seed 31]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from benchmarks.families import FAMILIES        # noqa: E402
+
+
+def cli(*args) -> dict:
+    done = subprocess.run([sys.executable, str(ROOT / "cli.py"), *map(str, args), "--json"], capture_output=True,
+                          text=True, env={**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", "1")})
+    if done.returncode != 0:
+        raise SystemExit(f"cli.py {' '.join(map(str, args))} failed: {done.stderr.strip().splitlines()[-1:]}")
+    return json.loads(done.stdout)
+
+
+def point(data: Path, family: str, n: int, model: str, seed: int) -> dict:
+    folder = data / f"{family}_{n}"
+    result = folder / f"{model}_holdout.json"
+    if result.exists():
+        return json.loads(result.read_text())
+    cli("collect", *FAMILIES[family], "--pairs", n, "--val", 0, "--seed", seed, "--resume", "--workers", 2,
+        "--out", folder / "data")
+    train = cli("train", "--data", folder / "data", "--model", model, "--force", "--out", folder / model)
+    scores = cli("evaluate", "--run", folder / model, "--data", folder / "data", "--split", "holdout")
+    doc = {"family": family, "tuples": n, "model": model, "train_seconds": train["train_seconds"], **scores}
+    result.write_text(json.dumps(doc))
+    return doc
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--families", default="bs_f,sa_5d,bm_st")
+    p.add_argument("--sizes", default="500,1000,2500,5000")
+    p.add_argument("--model", default="ce-siamese")
+    p.add_argument("--seed", type=int, default=31)
+    args = p.parse_args()
+    data, out = Path(args.data), Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    families, sizes = args.families.split(","), [int(x) for x in args.sizes.split(",")]
+    rows = []
+    for family in families:
+        for n in sizes:
+            r = point(data, family, n, args.model, args.seed)
+            rows.append(r)
+            print(f"{family} {n}: % any {r['pct_any']:.1f} (refused {r['pct_refused']:.1f}), |V| {r['nodes']}, "
+                  f"train {r['train_seconds']:.0f} s", file=sys.stderr, flush=True)
+    by = {(r["family"], r["tuples"]): r for r in rows}
+    md = [f"{args.model}, defaults of this commit, seed {args.seed}; % any on each family's holdout "
+          f"(1000 queries), one run a point", "",
+          "| family | " + " | ".join(f"{n} tuples" for n in sizes) + " |", "|---" * (len(sizes) + 1) + "|"]
+    md += [f"| {f} | " + " | ".join(f"{by[(f, n)]['pct_any']:.1f}" for n in sizes) + " |" for f in families]
+    (out / "learning_curve.md").write_text("\n".join(md) + "\n")
+    (out / "learning_curve.csv").write_text("family,tuples,pct_any,pct_refused,nodes,edges,train_seconds\n" + "".join(
+        f"{r['family']},{r['tuples']},{r['pct_any']},{r['pct_refused']},{r['nodes']},{r['edges']},"
+        f"{r['train_seconds']:.1f}\n" for r in rows))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for f in families:
+        ax.plot(sizes, [by[(f, n)]["pct_any"] for n in sizes], marker="o", label=f)
+    ax.axhline(99, color="grey", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_xticks(sizes, [str(n) for n in sizes])
+    ax.set_xlabel("training tuples")
+    ax.set_ylabel("% any (holdout)")
+    ax.set_title(f"{args.model}: how little data suffices")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=120)
+    print("\n".join(md))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
