@@ -30,7 +30,8 @@ def test_benchmark_cli_end_to_end(tmp_path):
     assert [row["model"] for row in result["rows"]] == ["raw", "pca"]
     assert (out / "table.md").exists() and (out / "table.csv").exists() and (out / "data" / "holdout").exists()
     # A run the benchmark made plans: from a training image to itself (no action needed) where the run has a
-    # node; on this tiny dataset a run may have none, and then the planner refuses the image for that reason.
+    # node; on this tiny dataset a run may have none, and then the planner refuses the image for that reason,
+    # and raw pixels or PCA may read the image about as near two nodes: a refusal that plan.json explains.
     import numpy as np
     for model in ("raw", "pca"):
         run = out / "runs" / model
@@ -39,7 +40,12 @@ def test_benchmark_cli_end_to_end(tmp_path):
         member = int(np.flatnonzero(labels >= 0)[0]) if (labels >= 0).any() else 0
         image = out / "data" / "train" / str(enc["images"][member])
         r = run_cli("plan", "--start", image, "--goal", image, "--run", run, "--no-sim", "--out", tmp_path / model)
-        if (labels >= 0).any():
+        if (labels >= 0).any() and "two states" in r.stderr:
+            doc = json.loads((tmp_path / model / "plan.json").read_text())
+            assert r.returncode == 2 and doc["verdict"] == "refused", r.stderr
+            from core.defaults import MIN_READING_MARGIN
+            assert doc["confidence"]["observations"]["start"]["margin"] < MIN_READING_MARGIN
+        elif (labels >= 0).any():
             assert r.returncode == 0 and (tmp_path / model / "plan.json").exists(), r.stderr
         else:
             assert r.returncode == 2 and "no known state" in r.stderr, r.stderr
