@@ -15,7 +15,9 @@ planner said it cannot tell (exit 2); wrong = any other plan: the figure that mu
 from __future__ import annotations
 
 import argparse
+import re
 import sys
+from collections import Counter
 import tempfile
 import time
 from pathlib import Path
@@ -74,6 +76,12 @@ def write(path: Path, rgb: np.ndarray, effect: str) -> Path:
     return path
 
 
+def _reason(message: str) -> str:
+    """A refusal's kind: its message without the image's path and the figures."""
+    text = re.sub(r"\S*/\S+", "FILE", message)
+    return re.sub(r"[-+]?\d[\d.e-]*", "N", text)[:110]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default=",".join(TASKS))
@@ -82,6 +90,7 @@ def main() -> int:
     parser.add_argument("--out", help="also write the Markdown tables here")
     args = parser.parse_args()
     counts = {}                          # (task, effect) -> [correct, refused, wrong]
+    reasons = Counter()
     failures = []
     quiet = (lambda _: None)
     t0 = time.perf_counter()
@@ -111,8 +120,9 @@ def main() -> int:
                     try:
                         doc = plan(str(paths[0]), str(paths[1]), out=tmp / "out", sim=False, html=False,
                                    log=quiet).as_dict()
-                    except PlanRefused:
+                    except PlanRefused as refusal:
                         cell[1] += 1
+                        reasons[_reason(str(refusal))] += 1
                         continue
                     if doc["task"] == task and reaches(task, states[a], states[b], doc["actions"]):
                         cell[0] += 1
@@ -140,6 +150,7 @@ def main() -> int:
             row.append(f"{c[0]}/{c[1]}/{c[2]}")
         lines.append(f"| {task} | " + " | ".join(row) + " |")
     lines += ["", "(per task: correct/refused/wrong)"]
+    lines += ["", "Refusals by reason:", ""] + [f"- {n} x {why}" for why, n in reasons.most_common(12)]
     if failures:
         lines += ["", "Wrong plans:", ""] + [f"- {f}" for f in failures[:30]]
     text = "\n".join(lines) + "\n"

@@ -63,6 +63,7 @@ QUERIES = 1000                  # random start/goal holdout pairs of the plannin
 BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
 
 # -- planning and execution ---------------------------------------------------------
+FRAMING_FIT_RATIO = 0.5         # a non-square frame's crop reading must fit 2x better than its squashed one where they differ
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
 APPEARANCE_IMAGES = 1024        # training images a run keeps as signatures, to recognise its task's scenes

@@ -157,16 +157,22 @@ def _note_resizing(run: Run, observations, notes: list) -> None:
 
 
 def _check_framing(run: Run, z: np.ndarray, observations) -> None:
-    """A non-square frame is read two ways, centre-cropped and squashed whole; when the two land in different
-    nodes the tool cannot tell which state it shows, and refuses instead of guessing."""
+    """A non-square frame is read by the one rule (docs/formats.md): centre-cropped to a square, which is the
+    training images' framing when the camera keeps their vertical field of view.  It is also read squashed
+    whole, as a frame stretched from a square would be.  Where the two readings show different states, the
+    crop stands only if it fits its node clearly better (distance over radius at most FRAMING_FIT_RATIO of the
+    squashed reading's); otherwise the tool cannot tell which framing the camera used, and refuses."""
     for zk, obs, role in zip(z, observations, ("start", "goal")):
         if obs.squashed is None:
             continue
-        cropped, squashed = run.roadmap.nearest(zk)[0], run.roadmap.nearest(run.encode([obs.squashed])[0])[0]
-        if cropped != squashed:
+        cropped, d_crop = run.roadmap.nearest(zk)
+        squashed, d_squash = run.roadmap.nearest(run.encode([obs.squashed])[0])
+        fit_crop, fit_squash = d_crop / run.roadmap.radius[cropped], d_squash / run.roadmap.radius[squashed]
+        if cropped != squashed and fit_crop > defaults.FRAMING_FIT_RATIO * fit_squash:
             raise Refused(f"{role} image {obs.path} is not square, and read centre-cropped or squashed whole it "
-                          f"shows different states (nodes {cropped} and {squashed}): the camera's framing is "
-                          f"unclear; give a square image framed as the training images are")
+                          f"shows different states (nodes {cropped} and {squashed}) that fit about as well: the "
+                          f"camera's framing is unclear; give a frame with the training images' vertical field "
+                          f"of view, or a square image framed as they are")
 
 
 def _readings(run: Run, z: np.ndarray) -> dict:

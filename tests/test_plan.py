@@ -261,3 +261,20 @@ def test_the_reading_margin_is_one_on_a_node_and_zero_half_way_between_two():
     assert rm.margin(np.array([0.0, 0.0])) == 1.0
     assert abs(rm.margin(np.array([1.0, 0.0]))) < 1e-9
     assert 0.0 < rm.margin(np.array([0.5, 0.0])) < 1.0
+
+
+def test_a_wider_frame_of_the_same_scene_plans_as_the_square_one(images, tmp_path, capsys):
+    """The image-size rule: a W x H frame (same vertical field of view) is centre-cropped to H x H, which is
+    the square render's scene, then resized to the model's input; so 640x480 plans as 256x256 does."""
+    from scenes.images import write_png
+    from scenes.observe import Renderer, render_seeded
+    wide, _ = render_seeded(Renderer(BM), "110100100", "top", 3, size=480, width=640)
+    write_png(tmp_path / "wide.png", wide)
+    docs = []
+    for start in (images / "start.png", tmp_path / "wide.png"):
+        code, stdout, err = _run(capsys, "plan", "--start", str(start), "--goal", str(images / "far.png"),
+                                 "--no-sim", "--out", str(tmp_path / start.stem), "--json")
+        assert code == 0, err
+        docs.append(json.loads(stdout))
+    assert docs[0]["start_node"] == docs[1]["start_node"] and docs[0]["actions"] == docs[1]["actions"]
+    assert any("640x480" in note for note in docs[1]["notes"])
