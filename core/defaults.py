@@ -66,7 +66,8 @@ BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
 FRAMING_FIT_RATIO = 0.5         # a non-square frame's crop reading must fit 2x better than its squashed one where they differ
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
-APPEARANCE_IMAGES = 1024        # training images a run keeps as signatures, to recognise its task's scenes
+APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to recognise its task's scenes (all of them at the
+                                # paper's budget: with 1024 of 2251, 2 of 150 fresh BM_st images were taken for box stacking)
 APPEARANCE_MARGIN = 1.15        # a scene is known within 1.15x the farthest training image's nearest neighbour
 MAX_PATHS = 100                 # shortest roadmap paths returned per query
 MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
