@@ -63,7 +63,9 @@ QUERIES = 1000                  # random start/goal holdout pairs of the plannin
 BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
 
 # -- planning and execution ---------------------------------------------------------
-FRAMING_FIT_RATIO = 0.5         # a non-square frame's crop reading must fit 2x better than its squashed one where they differ
+FRAMING_FIT_RATIO = 0.75        # where a non-square frame read cropped and squashed differ, the crop must fit this much better
+                                # (12 wide renders, seeds 880000: crop/squashed fit ratio at most 0.53; 12 frames stretched
+                                # from squares: 10.8 for the one whose crop read the wrong state, at least 0.41 for the rest)
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
 APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to recognise its task's scenes (all of them at the
