@@ -73,6 +73,7 @@ def main() -> int:
         f"{r['family']},{r['tuples']},{r['pct_any']},{r['pct_refused']},{r['nodes']},{r['edges']},"
         f"{r['train_seconds']:.1f}\n" for r in rows))
     import matplotlib
+    import matplotlib.ticker
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -80,6 +81,7 @@ def main() -> int:
         ax.plot(sizes, [by[(f, n)]["pct_any"] for n in sizes], marker="o", label=f)
     ax.axhline(99, color="grey", lw=0.8, ls="--")
     ax.set_xscale("log")
+    ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())       # no 2x10^3 labels between ours
     ax.set_xticks(sizes, [str(n) for n in sizes])
     ax.set_xlabel("training tuples")
     ax.set_ylabel("% any (holdout)")
