@@ -178,7 +178,10 @@ def test_ctrl_c_with_two_workers_stops_in_one_line(tmp_path):
     out = tmp_path / "c"
     proc = subprocess.Popen([sys.executable, str(ROOT / "cli.py"), "collect", "--task", "box_stacking", "--views",
                              "front", "--pairs", "2000", "--size", "64", "--workers", "2", "--out", str(out)],
-                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+                            stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                            # as from a terminal: a suite started in the background (`cmd &`) has SIGINT ignored,
+                            # and a child inherits that, so Python would never see the Ctrl-C
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "train" / "images").glob("*.png"))) < 20:
         time.sleep(0.5)
