@@ -11,7 +11,6 @@ the share refused.  The true states come from the split's pairs.jsonl and serve 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.camera_effects import EFFECTS      # noqa: E402
 from learning.dataset import load_images, load_pairs   # noqa: E402
+from learning.metrics import load_states                # noqa: E402
 from learning.run import load_planning_run           # noqa: E402
 
 
@@ -43,14 +43,10 @@ def main() -> int:
     split = Path(args.data) / args.split
     pairs = load_pairs(split)
     images = load_images(pairs, 256)
-    truth = {}
-    for line in (split / "pairs.jsonl").read_text().splitlines():
-        t = json.loads(line)
-        truth[t["i"]], truth[t["j"]] = t["state_i"], t["state_j"]
+    truth = load_states(split)
     states = [truth[q] for q in pairs.paths]
     believed = [n["believed_state"] for n in run.nodes]
-    effects = {name: f for name, f in EFFECTS.items() if f is not None or name in ("none", "jpeg70")}
-    effects["jpeg70"] = jpeg
+    effects = {"none": None, "jpeg70": jpeg, **{name: f for name, f in EFFECTS.items() if f is not None}}
     floors = [float(x) for x in args.floors.split(",")]
     rng = np.random.default_rng(args.seed)
     print(f"{run.task}, {args.split}: {len(images)} images; per effect and floor: wrong-and-accepted % / refused %")

@@ -6,7 +6,6 @@ true states of pairs.jsonl (read here for scoring only).
 
     .venv/bin/python benchmarks/record_labels_check.py DATA/train [DATA2/train ...]
 """
-import json
 import sys
 from pathlib import Path
 
@@ -15,6 +14,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from learning.dataset import load_pairs                              # noqa: E402
+from learning.metrics import load_states                            # noqa: E402
 from learning.record_labels import cell_labels, summary            # noqa: E402
 from scenes.rules import get_task                                     # noqa: E402
 
@@ -22,10 +22,7 @@ print("| split | tuples | cells settled | images settled | occupancies told apar
 print("|---|---|---|---|---|---|")
 for split in sys.argv[1:]:
     pairs = load_pairs(split)
-    truth = {}
-    for line in (pairs.root / "pairs.jsonl").read_text().splitlines():
-        t = json.loads(line)
-        truth[t["i"]], truth[t["j"]] = t["state_i"], t["state_j"]
+    truth = load_states(pairs.root)
     labels = cell_labels(pairs.pairs, pairs.actions, len(pairs.paths), get_task(pairs.meta["task"]).n_cells)
     true = np.array([[int(c) for c in truth[p]] for p in pairs.paths])
     known = labels >= 0

@@ -83,15 +83,16 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
         _note_resizing(run, (start, goal), notes)
         with timings.phase("encode_s"):
             z = run.encode([start.rgb, goal.rgb])
+        readings = _readings(run, z)
         try:
             _check_framing(run, z, (start, goal))
-            _check_reading(run, z, (start, goal))
+            _check_reading(readings, (start, goal))
             with timings.phase("roadmap_s"):
                 found = _paths(run, z, (start, goal), repairs)
         except Refused as refusal:             # the run was chosen: plan.json says why, and how sure each reading was
-            _write_refusal(Path(options.out), run, z, str(refusal), notes, also)
+            _write_refusal(Path(options.out), run, readings, str(refusal), notes, also)
             raise
-        report = _report(run, found, z, start, goal, repairs, options, notes)
+        report = _report(run, found, readings, start, goal, repairs, options, notes)
         log(f"{run.task}: start node {found.start_node}, goal node {found.goal_node}, {len(found.paths)} shortest "
             f"path(s) of {len(found.actions[0])} action(s); start state {report.start_state['state']} "
             f"({report.start_state['source']})")
@@ -144,7 +145,11 @@ def write_plan(out: Path, report: PlanReport, also: tuple = ()) -> None:
         value = getattr(report, key)
         if value is not None and Path(value).parent.resolve() == out.resolve():
             setattr(report, key, Path(value).name)
-    atomic_write_json(out / "plan.json", report.as_dict())
+    _save_plan_json(out, report.as_dict(), also)
+
+
+def _save_plan_json(out: Path, doc: dict, also: tuple) -> None:
+    atomic_write_json(out / "plan.json", doc)
     artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(also))
 
 
@@ -185,24 +190,23 @@ def _readings(run: Run, z: np.ndarray) -> dict:
     return readings
 
 
-def _check_reading(run: Run, z: np.ndarray, observations) -> None:
+def _check_reading(readings: dict, observations) -> None:
     """An image about as near two nodes could show either state: refuse rather than guess (a wrong plan is
     worse than none).  The margin's floor, `core.defaults.MIN_READING_MARGIN`, was chosen on val splits."""
-    for (role, reading), obs in zip(_readings(run, z).items(), observations):
+    for (role, reading), obs in zip(readings.items(), observations):
         if reading["margin"] < defaults.MIN_READING_MARGIN:
             raise Refused(f"{role} image {obs.path} reads almost as well as two states (margin {reading['margin']:.2f} "
                           f"< {defaults.MIN_READING_MARGIN}): the tool cannot tell which it shows")
 
 
-def _write_refusal(out: Path, run: Run, z: np.ndarray, why: str, notes: list, also: tuple) -> None:
+def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, also: tuple) -> None:
     from pipeline.closed_loop import confidence
     out.mkdir(parents=True, exist_ok=True)
     artefacts.clear_artefact(out, "plan", keep=also)
     doc = {"task": run.task, "run": str(run.path), "verdict": "refused", "stop_reason": why,
-           "actions": [], "confidence": confidence(run.roadmap, [], _readings(run, z), {}), "notes": notes}
+           "actions": [], "confidence": confidence(run.roadmap, [], readings, {}), "notes": notes}
     doc["confidence"]["score"] = 0.0
-    atomic_write_json(out / "plan.json", doc)
-    artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(also))
+    _save_plan_json(out, doc, also)
 
 
 def _paths(run: Run, z: np.ndarray, observations, repairs):
@@ -220,10 +224,9 @@ def _paths(run: Run, z: np.ndarray, observations, repairs):
     return found
 
 
-def _report(run: Run, found, z, start: Observation, goal: Observation, repairs, options: PlanOptions,
+def _report(run: Run, found, readings: dict, start: Observation, goal: Observation, repairs, options: PlanOptions,
             notes: list) -> PlanReport:
     from pipeline.closed_loop import confidence
-    observations = _readings(run, z)
     believed = [n["believed_state"] for n in run.nodes]
     states = {role: {"state": believed[node], "source": f"believed ({role} node)" if believed[node] is not None
                      else f"undetermined ({role} node {node}: the action records do not settle its state)"}
@@ -233,7 +236,7 @@ def _report(run: Run, found, z, start: Observation, goal: Observation, repairs, 
         start_state=states["start"], goal_state=states["goal"], paths_found=len(found.paths),
         nodes=found.paths[0], states=[believed[k] for k in found.paths[0]],
         actions=[Action(*a).as_dict() for a in found.actions[0]], support=found.support[0],
-        confidence=confidence(run.roadmap, found.paths[0], observations, repairs),
+        confidence=confidence(run.roadmap, found.paths[0], readings, repairs),
         closed_loop=options.closed_loop, notes=notes)
 
 
