@@ -166,7 +166,8 @@ def cmd_execute(args) -> None:
     out = Path(args.out)
     faults = {"none": None, "fingers-stay-open": Faults(fingers_stay_open=True),
               "low-friction": Faults(friction=0.01), "slip": Faults(open_early_s=1.0)}[args.fault]
-    result = execute(args.task, args.start_state, actions, out, html=not args.no_html, faults=faults)
+    result = execute(args.task, args.start_state, actions, out, html=not args.no_html, faults=faults,
+                     robot=args.robot)
     d = result.as_dict()
     lines = []
     for n, a in enumerate(result.actions):
@@ -183,7 +184,8 @@ def cmd_execute(args) -> None:
     sim = d["simulation"]
     lines.append(f"final state {sim['final_state']} ({'success' if result.success else 'FAILURE'}), "
                  f"real-time factor {sim['real_time_factor']}")
-    lines.append(f"trajectory: {result.trajectory_file} (+ .csv); replay: {result.html_file or result.html_note or 'off'}")
+    lines.append(f"trajectory for the {args.robot}: {result.trajectory_file} (+ .csv, {len(result.ros_files) // 2} "
+                 f"ROS 2 goal file(s) in ros2/); replay: {result.html_file or result.html_note or 'off'}")
     _emit(args, d, "\n".join(lines))
     return verdict_exit_code(result.success)
 
@@ -215,7 +217,8 @@ def _plan_summary(doc: dict, out) -> str:
     lines.append("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in t.items() if not k.startswith("execute_")))
     inside = (lambda name: str(Path(out) / name) if name else "none")      # plan.json names files in its folder
     lines.append(f"storyboard: {inside(doc['storyboard_file'])}; replay: {inside(doc['html_file'])}; "
-                 f"trajectory: {inside(doc['trajectory_file'])}")
+                 f"trajectory for the {doc['robot']}: {inside(doc['trajectory_file'])}"
+                 + (f" (+ {len(doc['ros2_files']) // 2} ROS 2 goal file(s) in ros2/)" if doc.get("ros2_files") else ""))
     lines += [f"note: {n}" for n in doc["notes"]]
     return "\n".join(lines)
 
@@ -226,7 +229,7 @@ def _plan_options(args, **where):
     from tamp.episode import Disturbances
     options = PlanOptions(closed_loop=args.closed_loop, max_replans=args.max_replans, save_repairs=args.save_repairs,
                           disturbances=Disturbances(args.perturb, args.perturb_max, args.slip),
-                          html=not args.no_html, **where)
+                          html=not args.no_html, robot=args.robot, **where)
     options.check()
     return options
 
@@ -267,6 +270,28 @@ def cmd_demo(args) -> None:
     _emit(args, doc, f"demo: rendered {doc['demo']['start_png']} (state {doc['demo']['true_start']}) and "
                      f"{doc['demo']['goal_png']} (state {doc['demo']['true_goal']})\n" + _plan_summary(doc, args.out))
     return _plan_exit(doc)
+
+
+def cmd_check_trajectory(args) -> None:
+    from scenes.robots import get_robot
+    from tamp.trajectory_check import check_file, report_table
+    report = check_file(args.file, get_robot(args.robot))
+    d = report.as_dict()
+    ends = report.start_end
+    human = [f"{args.file}: {report.motions} motion(s), {report.samples} samples at 1 kHz, checked against the "
+             f"{args.robot}'s limits less libfranka's epsilon", report_table(report),
+             f"start/end: |v| at most {ends['velocity_rad_s']:.3g} rad/s, |a| at most {ends['acceleration_rad_s2']:.3g} "
+             f"rad/s^2; nearest position limit {report.min_position_margin_rad:.3f} rad away",
+             *[f"VIOLATION: {p}" for p in report.problems[:20]],
+             f"verdict: {'ok' if report.ok else 'FAILED'}"]
+    _emit(args, d, "\n".join(human))
+    return verdict_exit_code(report.ok)
+
+
+def _add_robot_flag(s) -> None:
+    from scenes.robots import DEFAULT_ROBOT, ROBOTS
+    s.add_argument("--robot", choices=list(ROBOTS), default=DEFAULT_ROBOT,
+                   help=f"the arm the trajectories are timed for, named for and checked against ({DEFAULT_ROBOT})")
 
 
 # -- parser -------------------------------------------------------------------------
@@ -407,6 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
     s.add_argument("--fault", choices=FAULTS, default="none",
                    help="inject a fault into the simulation (the verdict must catch it)")
+    _add_robot_flag(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_execute)
 
@@ -420,6 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
     s.add_argument("--seed", type=_seed, default=0, help="seeds the camera of the checks and the injected faults")
     _add_loop_flags(s)
+    _add_robot_flag(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_plan)
 
@@ -429,8 +456,16 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="demo_out")
     s.add_argument("--no-html", action="store_true", help="skip the meshcat replay")
     _add_loop_flags(s)
+    _add_robot_flag(s)
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_demo)
+
+    s = sub.add_parser("check-trajectory", help="replay an exported trajectory at 1 kHz against a robot's limits "
+                                                "(libfranka's rules); exit 3 when one is broken")
+    s.add_argument("file", help="trajectory.json, or ros2/action_NN.yaml|.json of a plan or execution")
+    _add_robot_flag(s)
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_check_trajectory)
     return p
 
 

@@ -78,3 +78,12 @@ PERTURB_MAX = 1                 # at most this many injected perturbations an ep
 SLIP_OPEN_AFTER_S = 1.0         # a slipping grasp: the fingers open this long after closing
 CLOSED_LOOP_STEPS = 4           # closed loop step budget: this x (path length + replans + 1)
 SUPPORT_HALF = 5                # confidence: an edge backed by n action pairs scores n / (n + 5)
+
+# -- trajectories for the real arm (tamp/timing.py, scenes/robots.py) ----------------------
+TIMING_SHARE = 0.9              # velocities, accelerations and jerks stay within this share of the robot's limits
+ON_PATH_TOL_RAD = 0.005         # a timed sample stays this close (each joint) to the collision-checked path
+POSITION_MARGIN_RAD = 0.06      # planned configurations keep this far inside the robot's position limits
+                                # (0.05 asked, plus the 0.005 a spline may stray from its checked segments)
+ROS_SAMPLE_DT = 0.002           # s between the points of an exported ROS 2 JointTrajectory: the controller's quintic
+                                # through positions, velocities and accelerations then stays within 0.91 of the limits
+                                # (4 ms: 0.93, 5 ms: 0.98, 10 ms: 1.04 of joint 2's acceleration limit; one BM action)

@@ -23,6 +23,7 @@ from pipeline.choose_run import choose_run, default_run, load_planning_run
 from pipeline.observation import Observation, read_observation
 from pipeline.report import PlanReport, Timings
 from core.files import atomic_write_json
+from scenes.robots import DEFAULT_ROBOT, ROBOTS
 from scenes.rules import Action, get_task
 from tamp.episode import Disturbances, Episode, FixedSequence, StopRule, run_episode
 
@@ -41,6 +42,7 @@ class PlanOptions:
     disturbances: Disturbances = field(default_factory=Disturbances)
     max_replans: int = defaults.MAX_REPLANS
     save_repairs: bool = False      # keep the closed loop's failed edges beside the run
+    robot: str = DEFAULT_ROBOT      # the arm the trajectories are timed for, named for and checked against
 
     def check(self) -> None:
         from core import checks
@@ -54,6 +56,8 @@ class PlanOptions:
             raise BadInput("the closed loop needs the simulation: it cannot run without it", "closed_loop")
         if self.task is not None and self.run is not None:
             raise BadInput("give a task or a run, not both", "run")
+        if self.robot not in ROBOTS:
+            raise BadInput(f"unknown robot {self.robot!r}: one of {', '.join(ROBOTS)}", "robot")
 
 
 _RENDERERS: dict = {}
@@ -150,7 +154,7 @@ def write_plan(out: Path, report: PlanReport, also: tuple = ()) -> None:
 
 def _save_plan_json(out: Path, doc: dict, also: tuple) -> None:
     atomic_write_json(out / "plan.json", doc)
-    artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(also))
+    artefacts.write_manifest(out, "plan", list(PLAN_FILES) + list(doc.get("ros2_files") or []) + list(also))
 
 
 # -- locate and search ----------------------------------------------------------------
@@ -237,13 +241,13 @@ def _report(run: Run, found, readings: dict, start: Observation, goal: Observati
         nodes=found.paths[0], states=[believed[k] for k in found.paths[0]],
         actions=[Action(*a).as_dict() for a in found.actions[0]], support=found.support[0],
         confidence=confidence(run.roadmap, found.paths[0], readings, repairs),
-        closed_loop=options.closed_loop, notes=notes)
+        closed_loop=options.closed_loop, robot=options.robot, notes=notes)
 
 
 # -- the episode ----------------------------------------------------------------------
 def _executor(run: Run, start_state: str, options: PlanOptions, log):
     from tamp.execute import Executor
-    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log)
+    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot)
 
 
 def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -> Episode | None:
@@ -310,6 +314,7 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
     reached = executed.final_state == goal_state
     report.actions, report.motion = d["actions"], d["motion"]
     report.trajectory_file, report.html_file = d["trajectory_file"], d["html_file"]
+    report.robot, report.ros2_files = d["robot"], d["ros2_files"]
     report.steps = [s.as_dict() for s in episode.steps]
     report.perturbations = episode.perturbations
     report.stop_reason = episode.stop_reason or ("" if reached else f"ended in {executed.final_state}, "

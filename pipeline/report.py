@@ -32,7 +32,9 @@ class PlanReport:
     observed_nodes: list = field(default_factory=list)
     executed_nodes: list = field(default_factory=list)
     stop_reason: str = ""
+    robot: str = "panda"                 # the arm the trajectories were timed for
     trajectory_file: str | None = None
+    ros2_files: list = field(default_factory=list)      # per action, the ROS 2 goals (inside the plan folder)
     html_file: str | None = None
     storyboard_file: str | None = None
     repairs_file: str | None = None

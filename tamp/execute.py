@@ -19,9 +19,10 @@ import numpy as np
 from core.defaults import SLIP_OPEN_AFTER_S
 from core import artefacts
 from core.files import atomic_write
+from scenes.robots import DEFAULT_ROBOT, get_robot
 from scenes.rules import Action, get_task
 from tamp.episode import FixedSequence, run_episode
-from tamp.export import trajectory_document, write_trajectory
+from tamp.export import trajectory_document, write_ros, write_trajectory
 from tamp.lower import ActionMotion, lower_action
 from tamp.scene import PlanningScene, cell_pose, poses_for_state
 from tamp.simulate import Faults, Simulation, placement_error_m
@@ -41,6 +42,8 @@ class Execution:
     timings: dict = field(default_factory=dict)
     trajectory_file: str | None = None
     trajectory_csv: str | None = None
+    ros_files: list = field(default_factory=list)     # relative to the output folder
+    robot: str = DEFAULT_ROBOT
     html_file: str | None = None
     html_note: str = ""
     sim_time_s: float = 0.0
@@ -68,7 +71,9 @@ class Execution:
                 "real_time_factor": round(self.sim_time_s / self.sim_wall_s, 3) if self.sim_wall_s > 0 else None,
                 "placement_error_m": {"median": float(np.median(errors)), "max": float(np.max(errors))} if errors else None,
             },
+            "robot": self.robot,
             "trajectory_file": self.trajectory_file,
+            "ros2_files": list(self.ros_files),
             "html_file": self.html_file,
             "timings": {k: round(v, 3) for k, v in self.timings.items()},
         }
@@ -77,11 +82,11 @@ class Execution:
 _SCENES: dict = {}
 
 
-def planning_scene(task: str) -> PlanningScene:
-    """One planning model per task and process (its objects are set per query)."""
-    if task not in _SCENES:
-        _SCENES[task] = PlanningScene(task)
-    return _SCENES[task]
+def planning_scene(task: str, robot: str = DEFAULT_ROBOT) -> PlanningScene:
+    """One planning model per task, robot and process (its objects are set per query)."""
+    if (task, robot) not in _SCENES:
+        _SCENES[task, robot] = PlanningScene(task, get_robot(robot))
+    return _SCENES[task, robot]
 
 
 def check_sequence(task: str, start_state: str, actions: list[Action]) -> list[str]:
@@ -120,16 +125,16 @@ class Executor:
     """
 
     def __init__(self, task: str, start_state: str, out_dir: Path | None = None, *, html: bool = True,
-                 faults: Faults | None = None, log=None):
+                 faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT):
         self.log = log or (lambda text: print(text, file=sys.stderr))
         self.task = task
         self.rules = get_task(task)
         self.rules.check_state(start_state)
         self.out_dir = None if out_dir is None else Path(out_dir)
-        self.result = Execution(task, start_state, [])
+        self.result = Execution(task, start_state, [], robot=robot)
         self._t_all = time.perf_counter()
         t0 = time.perf_counter()
-        self.scene = planning_scene(task)
+        self.scene = planning_scene(task, robot)
         self.meshcat, self.result.html_note = _make_meshcat() if html and out_dir is not None else (None, "")
         self.faults = faults or Faults()
         self.sim = Simulation(task, meshcat=self.meshcat, faults=self.faults)
@@ -138,7 +143,7 @@ class Executor:
         self.sim.run(build_trajectory([], self.scene.home))     # let the objects settle on their supports
         self.result.timings.update({"setup_s": time.perf_counter() - t0, "lowering_s": 0.0, "simulation_s": 0.0})
         self.q_start = self.scene.home
-        self.trajectories: list = []
+        self.executed: list = []             # the motions simulated, in order (what the export holds)
         self.state: str | None = start_state
 
     def step(self, action: Action, slip: bool = False, home: bool = True) -> dict:
@@ -171,7 +176,7 @@ class Executor:
         r.timings["simulation_s"] += time.perf_counter() - t0
         r.sim_time_s += outcome.sim_time_s
         r.sim_wall_s += outcome.wall_s
-        self.trajectories.append(motion.trajectory)
+        self.executed.append(motion)
         self.q_start = motion.trajectory.q[-1]
         moved = next((x for x in outcome.readings if x.index == motion.object_index), None)
         ok = want is not None and outcome.state == want
@@ -216,10 +221,11 @@ class Executor:
         r.success = len(r.verdicts) == len(r.actions) and all(v["success"] for v in r.verdicts)
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            done = [m.action for m in r.motions if m.ok][:len(self.trajectories)]
+            robot = self.scene.robot
             json_path, csv_path = write_trajectory(self.out_dir / "trajectory.json",
-                                                   trajectory_document(self.task, done, self.trajectories))
+                                                   trajectory_document(self.task, self.executed, robot))
             r.trajectory_file, r.trajectory_csv = str(json_path), str(csv_path)
+            r.ros_files = write_ros(self.out_dir, self.executed, robot)
             if self.meshcat is not None:
                 t0 = time.perf_counter()
                 atomic_write(self.out_dir / "replay.html", self.meshcat.StaticHtml().encode())
@@ -230,7 +236,7 @@ class Executor:
 
 
 def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | None = None, *,
-            html: bool = True, faults: Faults | None = None, log=None) -> Execution:
+            html: bool = True, faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT) -> Execution:
     """Lower and simulate `actions` from `start_state` (open loop: stop at the first failure).
 
     `out_dir` (new, empty, or a previous execution's folder, whose files are replaced) gets the
@@ -242,11 +248,11 @@ def execute(task: str, start_state: str, actions: list[Action], out_dir: Path | 
         artefacts.check_output_folder(out_dir, "execution", replace=True, what="output folder")
         out_dir.mkdir(parents=True, exist_ok=True)
         artefacts.clear_artefact(out_dir, "execution")
-    executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log)
+    executor = Executor(task, start_state, out_dir, html=html, faults=faults, log=log, robot=robot)
     result = run_episode(executor, FixedSequence(actions)).execution
     result.actions = list(actions)
     if out_dir is not None:
-        artefacts.write_manifest(out_dir, "execution", list(EXECUTION_FILES))
+        artefacts.write_manifest(out_dir, "execution", list(EXECUTION_FILES) + result.ros_files)
     return result
 
 

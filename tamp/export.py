@@ -1,16 +1,25 @@
-"""Trajectories for a real robot: one JSON (documented below) and one CSV, written atomically.
+"""Trajectories for a real robot, written atomically: the 1 kHz samples (JSON, CSV) and ROS 2 goals per action.
 
-Conventions (also in the README):
-- joints `panda_joint1..7` in radians, velocities in rad/s, as in Franka's
-  own joint order and zero positions (franka_description / libfranka);
+Conventions (also in docs/robot.md):
+- joints `panda_joint1..7` or `fr3_joint1..7` (the robot the export was
+  timed for) in radians, rad/s and rad/s^2, in Franka's joint order and zero
+  positions (franka_description / libfranka);
 - `gripper` is the commanded opening of EACH finger in metres (0.04 = open,
   8 cm between the pads; 0.0 = squeeze: the object stops the fingers and the
   hand presses with at most ~40 N);
-- world frame = the Panda's base frame (panda_link0): x forward over the
-  table, z up; the TCP is 0.1034 m along panda_hand's z axis (pad centres);
-- samples every `sample_dt` seconds; between samples the arm moves on the
-  straight joint-space line (the timing makes every segment straight), so
-  linear or cubic interpolation both stay on the checked path.
+- world frame = the robot's base frame (link0): x forward over the table,
+  z up; the TCP is 0.1034 m along the hand's z axis (pad centres);
+- samples every 1 ms, libfranka's control period: exactly what the
+  simulation executed and what a joint position motion generator is sent.
+
+ROS 2 (`ros2/action_NN.yaml` and `.json`, one per action): the action's
+steps in order, each a goal a ROS 2 user sends as it is — a
+`control_msgs/action/FollowJointTrajectory` goal's `trajectory`
+(`trajectory_msgs/msg/JointTrajectory`: joint_names, points with positions,
+velocities, accelerations, time_from_start as sec/nanosec) between the
+gripper's `franka_msgs/action/Grasp` (width, epsilon, speed, force) and
+`franka_msgs/action/Move` (width, speed) goals.  The arm is at rest at each
+gripper step, so every arm goal starts and ends at rest.
 """
 from __future__ import annotations
 
@@ -21,29 +30,41 @@ from pathlib import Path
 
 import numpy as np
 
+from core.defaults import ROS_SAMPLE_DT
 from core.files import atomic_write
-from scenes.panda import ARM_JOINTS, FINGER_JOINTS
+from scenes.panda import FINGER_OPEN
+from scenes.robots import PANDA, Robot, get_robot
 from tamp.timing import SAMPLE_DT, Trajectory
 
-FORMAT = "visual-tamp trajectory v1"
+FORMAT = "visual-tamp trajectory v2"
+ROS_FORMAT = "visual-tamp ros2 steps v1"
+GRIPPER_SPEED_M_S = 0.1         # width change per second in the gripper goals (libfranka's grasp example's speed)
+GRASP_FORCE_N = 40.0            # what the simulated fingers squeeze with at most
+GRASP_EPSILON_M = 0.01          # the Grasp goal succeeds when the pads stop within this of the named width
 
 
-def trajectory_document(task: str, actions: list, trajectories: list[Trajectory]) -> dict:
-    """The whole sequence's samples plus, per action, its time span, sample range and segments."""
+def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
+    """The whole sequence's 1 kHz samples plus, per action, its time span, sample range and segments.
+
+    `motions`: the lowered actions (tamp.lower.ActionMotion) in execution order, each starting where the
+    previous one ended."""
     per_action, offset, first = [], 0.0, 0
-    t, q, v, g = [], [], [], []
-    for n, (action, traj) in enumerate(zip(actions, trajectories)):
+    t, q, v, a, g = [], [], [], [], []
+    for n, motion in enumerate(motions):
+        traj: Trajectory = motion.trajectory
         skip = 0 if n == 0 else 1          # each action starts where the previous ended
         count = len(traj.t) - skip
-        t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:])
+        t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:]); a.append(traj.a[skip:])
         g.append(traj.gripper[skip:])
         per_action.append({
-            "pick": action.pick, "place": action.place,
+            "pick": motion.action.pick, "place": motion.action.place,
             "t_start": round(offset, 6), "t_end": round(offset + traj.duration, 6),
             "samples": [first, first + count],
-            "segments": [{"name": name, "t_start": round(a + offset, 6), "t_end": round(b + offset, 6)}
-                         for name, a, b in traj.segments],
+            "segments": [{"name": name, "t_start": round(s0 + offset, 6), "t_end": round(s1 + offset, 6)}
+                         for name, s0, s1 in traj.segments],
             "gripper_events": [{"t": round(te + offset, 6), "command": e} for te, e in traj.events],
+            "grip_width_m": round(motion.grip_width_m, 4),
+            "ros2": f"ros2/{ros_file_stem(n)}.yaml",
         })
         first += count
         offset += traj.duration
@@ -51,19 +72,81 @@ def trajectory_document(task: str, actions: list, trajectories: list[Trajectory]
     return {
         "format": FORMAT,
         "task": task,
-        "robot": "franka_panda",
-        "joint_names": list(ARM_JOINTS),
-        "gripper_joint": FINGER_JOINTS[0],
-        "units": {"t": "s", "q": "rad", "v": "rad/s", "gripper": "m per finger (0.04 open, 0.0 squeeze)"},
-        "frame": "panda_link0 (x forward, z up); TCP = panda_hand + 0.1034 m along its z",
+        "robot": robot.name,
+        "robot_description": robot.description,
+        "joint_names": list(robot.joint_names),
+        "gripper_joint": f"{robot.name}_finger_joint1",
+        "units": {"t": "s", "q": "rad", "v": "rad/s", "a": "rad/s^2",
+                  "gripper": "m per finger (0.04 open, 0.0 squeeze)"},
+        "frame": f"{robot.name}_link0 (x forward, z up); TCP = hand + 0.1034 m along its z",
         "sample_dt": SAMPLE_DT,
         "duration_s": round(offset, 6),
         "actions": per_action,
         "t": np.round(cat(t, 1).ravel(), 6).tolist() if t else [],
-        "q": np.round(cat(q, 7), 6).tolist(),
+        "q": np.round(cat(q, 7), 9).tolist(),
         "v": np.round(cat(v, 7), 6).tolist(),
+        "a": np.round(cat(a, 7), 6).tolist(),
         "gripper": np.round(cat(g, 1).ravel(), 6).tolist() if g else [],
     }
+
+
+def ros_file_stem(index: int) -> str:
+    return f"action_{index + 1:02d}"
+
+
+def _duration(seconds: float) -> dict:
+    """builtin_interfaces/Duration."""
+    ns = int(round(seconds * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def joint_trajectory(robot: Robot, q, v, a, dt: float) -> dict:
+    """trajectory_msgs/msg/JointTrajectory through every `step`-th sample and the last (time from 0)."""
+    step = max(1, int(round(dt / SAMPLE_DT)))
+    keep = list(range(0, len(q), step))
+    if keep[-1] != len(q) - 1:
+        keep.append(len(q) - 1)
+    points = [{"positions": np.round(q[k], 9).tolist(), "velocities": np.round(v[k], 6).tolist(),
+               "accelerations": np.round(a[k], 6).tolist(), "effort": [],
+               "time_from_start": _duration(k * SAMPLE_DT)} for k in keep]
+    return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+            "joint_names": list(robot.joint_names), "points": points}
+
+
+def ros_steps(motion, robot: Robot = PANDA, dt: float = ROS_SAMPLE_DT) -> dict:
+    """One action as the goals a ROS 2 user sends in order: arm trajectories between gripper goals."""
+    traj: Trajectory = motion.trajectory
+    steps, run, width = [], [], FINGER_OPEN * 2
+
+    def flush():
+        if not run:
+            return
+        i0, i1 = int(round(run[0][1] / SAMPLE_DT)), int(round(run[-1][2] / SAMPLE_DT))
+        steps.append({"kind": "follow_joint_trajectory", "segments": [name for name, _, _ in run],
+                      "goal": {"trajectory": joint_trajectory(robot, traj.q[i0:i1 + 1], traj.v[i0:i1 + 1],
+                                                              traj.a[i0:i1 + 1], dt)}})
+        run.clear()
+
+    commands = dict((round(te, 6), e) for te, e in traj.events)
+    for name, t0, t1 in traj.segments:
+        command = commands.get(round(t0, 6)) if name in ("close", "open") else None
+        if command is None:
+            run.append((name, t0, t1))
+            continue
+        flush()
+        if command == "close":
+            width = motion.grip_width_m
+            steps.append({"kind": "grasp", "segments": [name],
+                          "goal": {"width": round(width, 4), "epsilon": {"inner": GRASP_EPSILON_M,
+                                                                         "outer": GRASP_EPSILON_M},
+                                   "speed": GRIPPER_SPEED_M_S, "force": GRASP_FORCE_N}})
+        else:
+            steps.append({"kind": "move", "segments": [name],
+                          "goal": {"width": FINGER_OPEN * 2, "speed": GRIPPER_SPEED_M_S}})
+    flush()
+    return {"format": ROS_FORMAT, "robot": robot.name, "robot_description": robot.description,
+            "action": {"pick": motion.action.pick, "place": motion.action.place},
+            "point_spacing_s": dt, "steps": steps}
 
 
 def write_trajectory(path: Path, document: dict) -> tuple[Path, Path]:
@@ -75,10 +158,34 @@ def write_trajectory(path: Path, document: dict) -> tuple[Path, Path]:
         action_of[a["samples"][0]:a["samples"][1]] = k
     buffer = io.StringIO()
     writer = csv.writer(buffer)
-    writer.writerow(["t", *[f"q_{j}" for j in document["joint_names"]], *[f"v_{j}" for j in document["joint_names"]],
+    names = document["joint_names"]
+    writer.writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names], *[f"a_{j}" for j in names],
                      "gripper", "action"])
     for i, t in enumerate(document["t"]):
-        writer.writerow([t, *document["q"][i], *document["v"][i], document["gripper"][i], int(action_of[i])])
+        writer.writerow([t, *document["q"][i], *document["v"][i], *document["a"][i], document["gripper"][i],
+                         int(action_of[i])])
     csv_path = path.with_suffix(".csv")
     atomic_write(csv_path, buffer.getvalue().encode())
     return path, csv_path
+
+
+def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
+    """FOLDER/ros2/action_NN.yaml and .json for each motion; the names written, relative to `folder`."""
+    import yaml
+    folder = Path(folder)
+    (folder / "ros2").mkdir(parents=True, exist_ok=True)
+    for old in (folder / "ros2").glob("action_*.*"):      # an earlier try's, in this folder of ours
+        old.unlink()
+    names = []
+    for n, motion in enumerate(motions):
+        doc = ros_steps(motion, robot)
+        stem = f"ros2/{ros_file_stem(n)}"
+        atomic_write(folder / f"{stem}.yaml", yaml.safe_dump(doc, sort_keys=False, width=120).encode())
+        atomic_write(folder / f"{stem}.json", json.dumps(doc).encode())
+        names += [f"{stem}.yaml", f"{stem}.json"]
+    return names
+
+
+def robot_of(document: dict) -> Robot:
+    """The robot an exported document names."""
+    return get_robot(document.get("robot", PANDA.name))

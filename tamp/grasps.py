@@ -94,3 +94,14 @@ def front_grasps(spec: ObjectSpec) -> list[Grasp]:
 def grasps_for(task: str, index: int) -> list[Grasp]:
     spec = get_layout(task).objects[index]
     return front_grasps(spec) if task == "shelf_arrangement" else top_grasps(spec)
+
+
+def closing_width_m(spec: ObjectSpec, grasp: Grasp) -> float:
+    """The object's width between the pads (the width a franka_gripper Grasp goal names).
+
+    A box's extent along the closing axis; a round object's diameter (a bowl's
+    rim: at the pads' height it is a little narrower, within the goal's epsilon)."""
+    if spec.kind in ("box", "book"):
+        y_O = np.asarray(grasp.X_OT.rotation().matrix())[:, 1]
+        return float(abs(y_O[0]) * spec.size[0] + abs(y_O[1]) * spec.size[1])
+    return float(2 * spec.size[0])

@@ -44,7 +44,8 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | N
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
     from pydrake.solvers import Solve
     plant, hand = scene.plant, scene.hand
-    ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=True)
+    ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=False)
+    ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
     p = X_WT.translation()
     tol = np.full(3, POSITION_TOL_M)
     ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(), p - tol, p + tol)

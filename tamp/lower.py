@@ -22,11 +22,12 @@ import numpy as np
 
 from scenes.layout import cell_of
 from scenes.rules import Action
-from tamp.grasps import RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, grasps_for
+from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, closing_width_m,
+                         grasps_for)
 from tamp.ik import solve_ik
 from tamp.motion import plan_path
-from tamp.scene import TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
-from tamp.timing import Trajectory, build_trajectory
+from tamp.scene import DENSE_STEP_RAD, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
+from tamp.timing import Curve, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
 EXTRA_SEEDS = ((0.0, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785), (0.0, -0.3, 0.0, -2.6, 0.0, 2.3, 0.785),
@@ -45,6 +46,7 @@ class ActionMotion:
     planning_s: float = 0.0
     place_pose: ObjectPose | None = None
     candidates_tried: int = 0
+    grip_width_m: float = 0.0       # the object's width between the pads (the gripper's grasp goal)
 
     @property
     def duration_s(self) -> float:
@@ -215,7 +217,25 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
             segments.append((seg, paths[seg][0], paths[seg][1], model))
         else:
             segments.append((seg, "straight", paths[seg], model))
-    return segments, ""
+    curves = {}
+    for seg, _, path, model in segments:
+        if path is not None:
+            scene.set_objects(*models[model])
+            curves[seg] = checked_curves(scene, path)
+    return (segments, curves), ""
+
+
+def checked_curves(scene: PlanningScene, path) -> list[Curve]:
+    """The path's timing curves, each spline re-checked densely in the scene's current objects.
+
+    A spline that touches anything falls back to its checked straight segments (stops at its waypoints)."""
+    out = []
+    for curve in path_curves(path):
+        if curve.straight or scene.path_free_dense(curve.dense(DENSE_STEP_RAD)):
+            out.append(curve)
+        else:
+            out += [Curve(curve.points[k:k + 2]) for k in range(len(curve.points) - 1)]
+    return out
 
 
 def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,
@@ -235,17 +255,19 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
     reasons = []
     candidates = grasps_for(task, target.index)
     for n, grasp in enumerate(candidates, 1):
-        segments, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
-                                      approach_for(task, action.pick), approach_for(task, action.place), home)
-        if segments is None:
+        found, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
+                                   approach_for(task, action.pick), approach_for(task, action.place), home)
+        if found is None:
             reasons.append(reason)
             continue
-        pieces = [("gripper", name, name) if method == "gripper" else ("move", path, name)
+        segments, curves = found
+        pieces = [("gripper", name, name) if method == "gripper" else ("move", curves[name], name)
                   for name, method, path, _ in segments]
-        trajectory = build_trajectory(pieces, q_start)
+        trajectory = build_trajectory(pieces, q_start, robot=scene.robot)
         scene.set_objects(poses)
         return ActionMotion(action, True, "", grasp.name, target.index, segments, trajectory,
-                            time.perf_counter() - t0, ObjectPose(target.index, nominal.xyz, target.yaw), n)
+                            time.perf_counter() - t0, ObjectPose(target.index, nominal.xyz, target.yaw), n,
+                            closing_width_m(scene.layout.objects[target.index], grasp))
     scene.set_objects(poses)
     return ActionMotion(action, False, "; ".join(dict.fromkeys(reasons)), object_index=target.index,
                         planning_s=time.perf_counter() - t0, candidates_tried=len(candidates))

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.defaults import POSITION_MARGIN_RAD
 from scenes.layout import get_layout
+from scenes.robots import PANDA, Robot
 from scenes.rules import get_task
 
 # Clearances (DRAKE-FACTS: at a grasp the fingertips are ~15 mm above the
@@ -60,9 +62,13 @@ def poses_for_state(task: str, state: str) -> list[ObjectPose]:
 
 
 class PlanningScene:
-    """Planning plant + SceneGraphCollisionChecker for one task; objects set per query."""
+    """Planning plant + SceneGraphCollisionChecker for one task and arm; objects set per query.
 
-    def __init__(self, task: str):
+    Both arms are planned with the Panda's kinematics; `robot` sets the joint
+    range every configuration keeps (its position limits less POSITION_MARGIN_RAD).
+    """
+
+    def __init__(self, task: str, robot: Robot = PANDA):
         from pydrake.planning import SceneGraphCollisionChecker
         from scenes.world import build_world
         self.task = task
@@ -80,9 +86,12 @@ class PlanningScene:
         # One context for IK's distance constraint: the checker updates every context it
         # made whenever shapes change, so a new one per query would slow every later query.
         self.ik_context = self.checker.MakeStandaloneModelContext()
-        self.lower = self.plant.GetPositionLowerLimits()
-        self.upper = self.plant.GetPositionUpperLimits()
+        self.robot = robot
+        self.lower = np.maximum(self.plant.GetPositionLowerLimits(), np.add(robot.q_min, POSITION_MARGIN_RAD))
+        self.upper = np.minimum(self.plant.GetPositionUpperLimits(), np.subtract(robot.q_max, POSITION_MARGIN_RAD))
         self.home = np.array(self.layout.rest_pose, float)
+        if np.any(self.home < self.lower) or np.any(self.home > self.upper):
+            raise ValueError(f"the {task} rest pose lies outside the {robot.name}'s joint range")
         self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
         self._held_up = None                    # the held object's up axis in the hand frame
 

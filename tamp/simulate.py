@@ -94,7 +94,8 @@ class Simulation:
         for pose in poses:
             self.plant.SetFreeBodyPose(self.plant_context, self.world.objects[pose.index], pose.transform())
         hold = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN]]).reshape(-1, 1)
-        self.source.UpdateTrajectory(PiecewisePolynomial(hold))
+        self.commanded = PiecewisePolynomial(hold)      # what the arm and fingers track (arm q, finger position)
+        self.source.UpdateTrajectory(self.commanded)
         self.context.SetTime(0.0)
         self.simulator.Initialize()
 
@@ -118,9 +119,10 @@ class Simulation:
         samples = np.vstack([trajectory.q.T, g[None, :]])
         derivatives = np.vstack([trajectory.v.T, g_dot[None, :]])
         if len(trajectory.t) < 2:      # nothing to move: hold still
-            self.source.UpdateTrajectory(PiecewisePolynomial(samples[:, :1]))
-        else:
-            self.source.UpdateTrajectory(PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives))
+            self.commanded = PiecewisePolynomial(samples[:, :1])
+        else:                          # through every 1 kHz sample of the export, with its velocity
+            self.commanded = PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives)
+        self.source.UpdateTrajectory(self.commanded)
         when = {}           # object index -> the segment during which it first toppled or fell
         t_end = t0 + trajectory.duration + SETTLE_S
         for name, _, t_seg in [*trajectory.segments, ("settling", 0.0, np.inf)]:

@@ -1,13 +1,16 @@
-"""Time the checked paths within the Panda's joint velocity and acceleration limits.
+"""Time the checked paths for a real Franka: jerk-limited, sampled at its 1 kHz control rate.
 
-A path of waypoints is timed as one run along its straight joint-space
-segments, so the commanded motion lies exactly on the segments the checker
-verified (no corner cutting): it speeds up on each segment within the joint
-velocity and acceleration limits and slows at each waypoint to what the
-corner allows — the change of joint velocity there may be no more than one
-sample interval at the acceleration limit gives.  Sharp corners (an RRT
-path's) thus come to a near stop; the gentle ones of a straight Cartesian
-move are passed at speed.  The gripper moves while the arm holds still.
+A path of waypoints is cut into curves run from rest to rest.  Within a curve
+the waypoints are joined by a cubic spline (scipy) when it keeps within
+ON_PATH_TOL_RAD of the checked straight segments on every joint; a corner
+that would pull it further away ends the curve (an RRT path's sharp corners
+become stops, a straight Cartesian move's gently curving IK samples one
+smooth run), and a curve of two waypoints is exactly its segment.  Ruckig
+then times the arc length s along each curve from rest to rest, jerk-limited,
+with bounds on s' s'' s''' that keep every joint's velocity, acceleration and
+jerk within TIMING_SHARE of the robot's limits:
+q' = dq/ds s',  q'' = d2q/ds2 s'^2 + dq/ds s'',  q''' = d3q/ds3 s'^3 + 3 d2q/ds2 s' s'' + dq/ds s'''.
+The gripper moves while the arm holds still.
 """
 from __future__ import annotations
 
@@ -15,148 +18,182 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.defaults import ON_PATH_TOL_RAD, TIMING_SHARE
 from scenes.panda import FINGER_OPEN
+from scenes.robots import CONTROL_DT, PANDA, Robot
 
-# Franka Panda limits (datasheet): rad/s and rad/s^2; we use a share of them.
-VELOCITY_LIMITS = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
-ACCELERATION_LIMITS = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
-VELOCITY_SHARE = 0.7
-ACCELERATION_SHARE = 0.6
-SAMPLE_DT = 0.01
+SAMPLE_DT = CONTROL_DT      # one sample a control cycle: what libfranka is sent
 GRIPPER_S = 0.4             # closing or opening, arm still
-SETTLE_S = 0.15            # after each gripper move
+SETTLE_S = 0.15             # after each gripper move
 FINGER_CLOSED = 0.0         # commanded finger position when squeezing (the object stops the pads)
+_DEVIATION_SAMPLES = 12     # spline samples a knot interval, for its distance from the chord
 
 
 @dataclass
 class Trajectory:
-    """Samples of the commanded motion: arm q, v (rad, rad/s) and each finger's position (m)."""
+    """Samples every SAMPLE_DT of the commanded motion: arm q, v, a (rad, rad/s, rad/s^2) and each finger (m)."""
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
+    a: np.ndarray
     gripper: np.ndarray
     events: list = field(default_factory=list)    # (time, "close" | "open")
     segments: list = field(default_factory=list)  # (name, t_start, t_end)
+    robot: str = PANDA.name
 
     @property
     def duration(self) -> float:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
-def path_profile(waypoints, v_max=None, a_max=None):
-    """(duration, q(t), v(t)) of one run through `waypoints`, at rest at both ends.
+class Curve:
+    """One rest-to-rest run along a path: q(s) over its joint-space arc length s in [0, length]."""
 
-    Each segment k is parameterised by sigma in [0, w_k], w_k being its time at
-    full speed, so sigma_dot <= 1 keeps every joint within its velocity limit;
-    the segment's acceleration limit and each corner's speed cap (the joint
-    velocity jump there, sigma_dot * |u_k - u_k+1|, at most a_max * SAMPLE_DT)
-    then give a forward-backward pass and per-segment trapezoids.
-    """
-    v_max = VELOCITY_LIMITS * VELOCITY_SHARE if v_max is None else v_max
-    a_max = ACCELERATION_LIMITS * ACCELERATION_SHARE if a_max is None else a_max
-    pts = [np.asarray(q, float) for q in waypoints]
+    def __init__(self, points):
+        self.points = np.array(points, float)
+        self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
+        self.length = float(self.knots[-1])
+        self.spline = None
+        if len(self.points) > 2:
+            from scipy.interpolate import CubicSpline
+            self.spline = CubicSpline(self.knots, self.points, bc_type="natural")
+
+    @property
+    def straight(self) -> bool:
+        return self.spline is None
+
+    def at(self, s, order: int = 0) -> np.ndarray:
+        """The `order`-th derivative of q with respect to s at each s (shape (len(s), dof))."""
+        s = np.atleast_1d(np.asarray(s, float))
+        if self.spline is not None:
+            return self.spline(np.clip(s, 0.0, self.length), order)
+        u = (self.points[1] - self.points[0]) / max(self.length, 1e-300)
+        if order == 0:
+            return self.points[0] + np.clip(s, 0.0, self.length)[:, None] * u
+        return np.tile(u if order == 1 else np.zeros_like(u), (len(s), 1))
+
+    def samples(self, per_interval: int = _DEVIATION_SAMPLES) -> np.ndarray:
+        """Arc lengths covering every knot interval finely, knots included."""
+        parts = [np.linspace(a, b, per_interval, endpoint=False) for a, b in zip(self.knots[:-1], self.knots[1:])]
+        return np.concatenate([*parts, [self.length]])
+
+    def deviation(self) -> float:
+        """Largest per-joint distance of the curve from the straight segments at the same arc length."""
+        if self.spline is None:
+            return 0.0
+        s = self.samples()
+        k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+        frac = (s - self.knots[k]) / np.maximum(self.knots[k + 1] - self.knots[k], 1e-300)
+        chord = self.points[k] + frac[:, None] * (self.points[k + 1] - self.points[k])
+        return float(np.max(np.abs(self.at(s) - chord)))
+
+    def dense(self, step: float) -> list:
+        """Configurations along the curve no more than about `step` rad apart (for a collision re-check)."""
+        if self.spline is None:
+            return [self.points[0], self.points[-1]]
+        s = self.samples()
+        q = self.at(s)
+        gaps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
+        fine = [s[:1]]
+        for a, b, gap in zip(s[:-1], s[1:], gaps):
+            fine.append(np.linspace(a, b, max(1, int(np.ceil(gap / step))) + 1)[1:])
+        return list(self.at(np.concatenate(fine)))
+
+
+def path_curves(path, tol_rad: float = ON_PATH_TOL_RAD) -> list[Curve]:
+    """The path's rest-to-rest curves: split at the sharpest corner until each spline keeps within `tol_rad`."""
+    pts = [np.asarray(q, float) for q in path]
     pts = [q for k, q in enumerate(pts) if k == 0 or np.abs(q - pts[k - 1]).max() > 1e-12]
     if len(pts) < 2:
-        q_end = pts[0]
-        return 0.0, (lambda t: q_end), (lambda t: np.zeros_like(q_end))
-    d = np.diff(np.array(pts), axis=0)                        # (n, dof) segment vectors
-    w = np.max(np.abs(d) / v_max, axis=1)                     # time of each segment at full speed
-    u = d / w[:, None]                                        # joint velocity per unit sigma_dot
-    acc = np.min(a_max / np.maximum(np.abs(u), 1e-12), axis=1)   # sigma_ddot limit per segment
-    jump = np.abs(np.diff(u, axis=0))                         # (n-1, dof) velocity change per unit speed
-    caps = np.min(a_max * SAMPLE_DT / np.maximum(jump, 1e-12), axis=1)
-    speed = np.concatenate([[0.0], np.minimum(caps, 1.0), [0.0]])   # at the n+1 waypoints
-    for k in range(len(w)):                                   # forward: what acceleration can reach
-        speed[k + 1] = min(speed[k + 1], np.sqrt(speed[k] ** 2 + 2 * acc[k] * w[k]))
-    for k in reversed(range(len(w))):                         # backward: what braking allows
-        speed[k] = min(speed[k], np.sqrt(speed[k + 1] ** 2 + 2 * acc[k] * w[k]))
-    pieces = [_trapezoid(speed[k], speed[k + 1], w[k], acc[k]) for k in range(len(w))]
-    starts = np.concatenate([[0.0], np.cumsum([p[0] for p in pieces])])
-    T = float(starts[-1])
-
-    def locate(t):
-        k = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(w) - 1))
-        sigma, sigma_dot = pieces[k][1](t - starts[k])
-        return k, sigma, sigma_dot
-
-    def q_of(t):
-        if t >= T:
-            return pts[-1].copy()
-        k, sigma, _ = locate(t)
-        return pts[k] + u[k] * sigma
-
-    def v_of(t):
-        if t >= T:
-            return np.zeros_like(pts[-1])
-        k, _, sigma_dot = locate(t)
-        return u[k] * sigma_dot
-
-    return T, q_of, v_of
+        return []
+    return _split(np.array(pts), tol_rad)
 
 
-def _trapezoid(v0: float, v1: float, length: float, a: float):
-    """(duration, f(t) -> (sigma, sigma_dot)) from speed v0 to v1 over `length`, cruising at most at 1."""
-    peak = min(1.0, np.sqrt(max((2 * a * length + v0 * v0 + v1 * v1) / 2, max(v0, v1) ** 2)))
-    t_up, t_down = (peak - v0) / a, (peak - v1) / a
-    d_up, d_down = (peak * peak - v0 * v0) / (2 * a), (peak * peak - v1 * v1) / (2 * a)
-    t_cruise = max(length - d_up - d_down, 0.0) / peak if peak > 0 else 0.0
-    T = t_up + t_cruise + t_down
-
-    def f(t):
-        t = min(max(t, 0.0), T)
-        if t < t_up:
-            return v0 * t + 0.5 * a * t * t, v0 + a * t
-        if t < t_up + t_cruise:
-            return d_up + peak * (t - t_up), peak
-        r = T - t
-        return length - (v1 * r + 0.5 * a * r * r), v1 + a * r
-
-    return T, f
+def _split(points: np.ndarray, tol_rad: float) -> list[Curve]:
+    curve = Curve(points)
+    if curve.straight or curve.deviation() <= tol_rad:
+        return [curve]
+    d = np.diff(points, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    turn = 1.0 - np.sum(d[:-1] * d[1:], axis=1)            # per interior waypoint: 0 straight on, 2 reversing
+    k = int(np.argmax(turn)) + 1
+    return _split(points[:k + 1], tol_rad) + _split(points[k:], tol_rad)
 
 
-def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN) -> Trajectory:
-    """`pieces`: ("move", [q0, q1, ...], name) or ("gripper", "close" | "open", name), in order."""
-    t_now, q_now, g_now = 0.0, np.asarray(q_start, float), gripper_start
-    ts, qs, vs, gs, events, segments = [0.0], [q_now], [np.zeros_like(q_now)], [g_now], [], []
+def curve_rate_limits(curve: Curve, robot: Robot, share: float = TIMING_SHARE) -> tuple[float, float, float]:
+    """Bounds on s', s'', s''' that keep every joint within `share` of the robot's limits along the curve.
 
-    def emit(t, q, v, g):
-        ts.append(t); qs.append(q); vs.append(v); gs.append(g)
+    A straight curve (dq/ds constant) spends the whole budget on the s terms;
+    a spline splits the acceleration budget in two and the jerk budget in three.
+    """
+    v, a, j = (share * robot.limits(kind) for kind in "vaj")
+    s = curve.samples()
+    d1 = np.maximum(np.max(np.abs(curve.at(s, 1)), axis=0), 1e-9)
+    s_dot = float(np.min(v / d1))
+    if curve.straight:
+        return s_dot, float(np.min(a / d1)), float(np.min(j / d1))
+    d2 = np.maximum(np.max(np.abs(curve.at(s, 2)), axis=0), 1e-9)
+    d3 = np.maximum(np.max(np.abs(curve.at(s, 3)), axis=0), 1e-9)
+    s_dot = min(s_dot, float(np.min(np.sqrt(a / 2 / d2))), float(np.min(np.cbrt(j / 3 / d3))))
+    s_ddot = min(float(np.min(a / 2 / d1)), float(np.min(j / 9 / (d2 * s_dot))))
+    return s_dot, s_ddot, float(np.min(j / 3 / d1))
+
+
+def time_curve(curve: Curve, robot: Robot = PANDA, share: float = TIMING_SHARE):
+    """(q, v, a) every SAMPLE_DT from rest at the curve's start to rest at its end (both ends included)."""
+    from ruckig import DurationDiscretization, InputParameter, Result, Ruckig
+    from ruckig import Trajectory as RuckigTrajectory
+    s_dot, s_ddot, s_dddot = curve_rate_limits(curve, robot, share)
+    otg, inp, profile = Ruckig(1, SAMPLE_DT), InputParameter(1), RuckigTrajectory(1)
+    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+    inp.target_position, inp.target_velocity, inp.target_acceleration = [curve.length], [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [s_dot], [s_ddot], [s_dddot]
+    inp.duration_discretization = DurationDiscretization.Discrete      # ends on a control cycle
+    result = otg.calculate(inp, profile)
+    if result not in (Result.Working, Result.Finished):
+        raise RuntimeError(f"Ruckig could not time a curve of {curve.length:.3f} rad: {result}")
+    n = max(1, int(round(profile.duration / SAMPLE_DT)))
+    states = np.array([[x[0] for x in profile.at_time(k * SAMPLE_DT)] for k in range(n + 1)])
+    s, sd, sdd = np.clip(states[:, 0], 0.0, curve.length), states[:, 1], states[:, 2]
+    s[0], s[-1], sd[[0, -1]], sdd[[0, -1]] = 0.0, curve.length, 0.0, 0.0
+    d1, d2 = curve.at(s, 1), curve.at(s, 2)
+    q = curve.at(s)
+    q[0], q[-1] = curve.points[0], curve.points[-1]
+    return q, d1 * sd[:, None], d2 * (sd ** 2)[:, None] + d1 * sdd[:, None]
+
+
+def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN, robot: Robot = PANDA) -> Trajectory:
+    """`pieces`: ("move", waypoints or [Curve, ...], name) or ("gripper", "close" | "open", name), in order."""
+    q_now, g_now = np.asarray(q_start, float), gripper_start
+    zero = np.zeros_like(q_now)
+    qs, vs, accs, gs, events, segments = [q_now[None]], [zero[None]], [zero[None]], [np.array([g_now])], [], []
+    count = 1
+
+    def emit(q, v, a, g):
+        nonlocal count
+        qs.append(q); vs.append(v); accs.append(a); gs.append(g)
+        count += len(q)
 
     for kind, arg, name in pieces:
-        t_begin = t_now
+        begin = count - 1
         if kind == "move":
-            T, q_of, v_of = path_profile(arg)
-            if T > 0.0:
-                n = max(1, int(np.ceil(T / SAMPLE_DT)))
-                for k in range(1, n + 1):
-                    t = T * k / n
-                    emit(t_now + t, q_of(t), v_of(t), g_now)
-                t_now += T
-                q_now = np.asarray(arg[-1], float)
+            curves = arg if arg and isinstance(arg[0], Curve) else path_curves(arg)
+            for curve in curves:
+                q, v, a = time_curve(curve, robot)
+                emit(q[1:], v[1:], a[1:], np.full(len(q) - 1, g_now))
+            if curves:
+                q_now = curves[-1].points[-1]
         elif kind == "gripper":
             target = FINGER_CLOSED if arg == "close" else FINGER_OPEN
-            events.append((t_now, arg))
-            n = int(np.ceil((GRIPPER_S + SETTLE_S) / SAMPLE_DT))
-            for k in range(1, n + 1):
-                t = (GRIPPER_S + SETTLE_S) * k / n
-                ramp = min(t / GRIPPER_S, 1.0)
-                emit(t_now + t, q_now, np.zeros_like(q_now), g_now + (target - g_now) * ramp)
-            t_now += GRIPPER_S + SETTLE_S
+            events.append((begin * SAMPLE_DT, arg))
+            n = int(round((GRIPPER_S + SETTLE_S) / SAMPLE_DT))
+            ramp = np.minimum(np.arange(1, n + 1) * SAMPLE_DT / GRIPPER_S, 1.0)
+            emit(np.tile(q_now, (n, 1)), np.zeros((n, len(q_now))), np.zeros((n, len(q_now))),
+                 g_now + (target - g_now) * ramp)
             g_now = target
         else:
             raise ValueError(f"unknown piece {kind!r}")
-        segments.append((name, t_begin, t_now))
-    return Trajectory(np.array(ts), np.array(qs), np.array(vs), np.array(gs), events, segments)
+        segments.append((name, begin * SAMPLE_DT, (count - 1) * SAMPLE_DT))
+    return Trajectory(np.arange(count) * SAMPLE_DT, np.concatenate(qs), np.concatenate(vs), np.concatenate(accs),
+                      np.concatenate(gs), events, segments, robot.name)
 
-
-def concatenate(trajectories: list[Trajectory]) -> Trajectory:
-    """One trajectory after another (each starts where the previous one ended)."""
-    t, q, v, g, events, segments, offset = [], [], [], [], [], [], 0.0
-    for n, traj in enumerate(trajectories):
-        skip = 0 if n == 0 else 1        # the first sample repeats the previous end
-        t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:])
-        g.append(traj.gripper[skip:])
-        events += [(et + offset, e) for et, e in traj.events]
-        segments += [(name, a + offset, b + offset) for name, a, b in traj.segments]
-        offset += traj.duration
-    return Trajectory(np.concatenate(t), np.concatenate(q), np.concatenate(v), np.concatenate(g), events, segments)

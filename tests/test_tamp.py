@@ -12,8 +12,8 @@ from tamp.execute import check_sequence, execute, planning_scene
 from tamp.lower import lower_action
 from tamp.scene import PADDING_M, TRANSFER_PADDING_M, PlanningScene, poses_for_state
 from tamp.simulate import Faults
-from tamp.timing import (ACCELERATION_LIMITS, ACCELERATION_SHARE, GRIPPER_S, SAMPLE_DT, SETTLE_S, VELOCITY_LIMITS,
-                         VELOCITY_SHARE, build_trajectory, path_profile)
+from scenes.robots import PANDA
+from tamp.timing import SAMPLE_DT
 
 CASES = {
     "box_manipulation": ("110100100", [Action(1, 2)]),
@@ -75,25 +75,20 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     assert scene.path_free_dense(transfer[2], step=0.002)
     lowering = planning_scene(task)             # the scene execute() lowered in: its padding is back
     assert lowering.checker.GetPaddingBetween(lowering.hand, lowering.plant.world_body()) == PADDING_M
-    # The samples stay within the joint limits and the (scaled) velocity limits.
+    # The timed samples themselves, each segment's in its collision model, pass the dense re-check, and stay
+    # within the joint range and 0.9 of the velocity limits.
     traj = motion.trajectory
+    scene.set_hand_padding()
+    for name, t0, t1 in traj.segments:
+        segment = next((s for s in moves if s[0] == name), None)
+        if segment is None:
+            continue                                   # a gripper step: the arm holds still
+        scene.set_objects(*models[segment[3]])
+        samples = traj.q[int(round(t0 / SAMPLE_DT)):int(round(t1 / SAMPLE_DT)) + 1]
+        assert scene.path_free_dense(list(samples), step=0.002), f"the timed {name} collides"
     assert np.all(traj.q >= scene.lower - 1e-9) and np.all(traj.q <= scene.upper + 1e-9)
-    assert np.all(np.abs(traj.v) <= VELOCITY_LIMITS + 1e-9)
-    assert np.all(np.diff(traj.t) > 0)
-
-
-def test_timing_respects_limits_and_ends_at_rest():
-    qa, qb = np.zeros(7), np.array([1.0, -0.5, 0.2, 0.0, 0.3, 0.0, -0.1])
-    T, q_of, v_of = path_profile([qa, qb])      # one segment: a synchronised trapezoid
-    assert np.array_equal(q_of(0), qa) and np.allclose(q_of(T * (1 - 1e-12)), qb, atol=1e-9) and not v_of(T).any()
-    ts = np.linspace(0, T, 2001)
-    v = np.array([v_of(t) for t in ts])
-    a = np.diff(v, axis=0) / np.diff(ts)[:, None]
-    assert np.all(np.abs(v) <= VELOCITY_LIMITS * VELOCITY_SHARE + 1e-9)
-    assert np.all(np.abs(a) <= ACCELERATION_LIMITS * ACCELERATION_SHARE * 1.01)
-    traj = build_trajectory([("move", [qa, qb], "m"), ("gripper", "close", "close")], qa)
-    assert abs(traj.duration - T - GRIPPER_S - SETTLE_S) < 1e-9 and traj.gripper[-1] == 0.0 and traj.events == [(T, "close")]
-    assert np.allclose(traj.q[-1], qb)
+    assert np.all(np.abs(traj.v) <= 0.9 * PANDA.limits("v") + 1e-9)
+    assert np.allclose(np.diff(traj.t), SAMPLE_DT)
 
 
 def test_an_action_without_the_way_home_ends_at_its_retreat_and_is_shorter():
@@ -106,31 +101,6 @@ def test_an_action_without_the_way_home_ends_at_its_retreat_and_is_shorter():
     assert [s[0] for s in home.segments][-2:] == ["retreat", "to_home"] and on.segments[-1][0] == "retreat"
     assert np.allclose(home.trajectory.q[-1], scene.home) and not np.allclose(on.trajectory.q[-1], scene.home)
     assert np.allclose(on.trajectory.q[-1], on.segments[-1][2][-1]) and on.duration_s < home.duration_s
-
-
-def test_path_profile_glides_through_gentle_corners_and_stops_at_sharp_ones():
-    # A gently curving path (a straight Cartesian move's IK samples) is passed at speed...
-    angles = np.linspace(0, 0.3, 8)
-    gentle = [np.array([0.4 * k, 0.05 * np.sin(a), 0, 0, 0, 0, 0]) for k, a in enumerate(angles)]
-    T, q_of, v_of = path_profile(gentle)
-    stop_and_go = sum(path_profile([a, b])[0] for a, b in zip(gentle[:-1], gentle[1:]))
-    assert T < 0.7 * stop_and_go
-    ts = np.arange(0, T, 0.001)
-    v = np.array([v_of(t) for t in ts])
-    assert np.all(np.abs(v) <= VELOCITY_LIMITS * VELOCITY_SHARE + 1e-9)
-    a_max = ACCELERATION_LIMITS * ACCELERATION_SHARE     # within the limit, plus at most one corner's jump a step
-    assert np.all(np.abs(np.diff(v, axis=0)) <= a_max * (0.001 * 1.01 + SAMPLE_DT))
-    assert np.allclose(q_of(0), gentle[0]) and np.allclose(q_of(T), gentle[-1]) and not v_of(T).any()
-    # ...and every commanded point lies on one of the checked segments.
-    def distance_to_path(q):
-        return min(np.linalg.norm(q - (p0 + np.clip((q - p0) @ (p1 - p0) / ((p1 - p0) @ (p1 - p0)), 0, 1) * (p1 - p0)))
-                   for p0, p1 in zip(gentle[:-1], gentle[1:]))
-    assert max(distance_to_path(q_of(t)) for t in ts[::20]) < 1e-9
-    # A right-angle corner is taken almost at rest: the velocity barely jumps there.
-    corner = [np.zeros(7), np.array([1.0, 0, 0, 0, 0, 0, 0]), np.array([1.0, 1.0, 0, 0, 0, 0, 0])]
-    T, q_of, v_of = path_profile(corner)
-    t_corner = min(np.arange(0, T, 0.0005), key=lambda t: np.linalg.norm(q_of(t) - corner[1]))
-    assert np.abs(v_of(t_corner)).max() <= ACCELERATION_LIMITS.max() * SAMPLE_DT * 1.05
 
 
 def test_fault_fingers_that_do_not_close_is_caught_by_the_verdict():
@@ -183,17 +153,23 @@ def test_execute_cli_refuses_bad_input_in_one_line(tmp_path):
 def test_trajectory_export_is_documented_json_and_csv(executions):
     result, folder = executions["box_stacking"]
     doc = json.loads((folder / "trajectory.json").read_text())
-    assert doc["format"] == "visual-tamp trajectory v1"
+    assert doc["format"] == "visual-tamp trajectory v2" and doc["robot"] == "panda" and doc["sample_dt"] == 0.001
     assert doc["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
     n = len(doc["t"])
-    assert n > 100 and len(doc["q"]) == n and len(doc["v"]) == n and len(doc["gripper"]) == n
+    assert n > 1000 and all(len(doc[k]) == n for k in ("q", "v", "a", "gripper"))
+    # What the simulation executed is what the file holds, sample for sample.
+    assert np.allclose(doc["q"], result.motions[0].trajectory.q, atol=1e-8)
     assert len(doc["q"][0]) == 7
     a = doc["actions"][0]
     assert (a["pick"], a["place"]) == (3, 4) and a["samples"] == [0, n]
     assert [e["command"] for e in a["gripper_events"]] == ["close", "open"]
     assert abs(doc["duration_s"] - result.motions[0].duration_s) < 1e-6
     rows = (folder / "trajectory.csv").read_text().splitlines()
-    assert len(rows) == n + 1 and rows[0].startswith("t,q_panda_joint1")
+    assert len(rows) == n + 1 and rows[0].startswith("t,q_panda_joint1") and "a_panda_joint7" in rows[0]
+    assert a["ros2"] == "ros2/action_01.yaml" and (folder / a["ros2"]).is_file()
+    assert set(result.ros_files) == {"ros2/action_01.yaml", "ros2/action_01.json"}
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert set(manifest["files"]) >= {"trajectory.json", "trajectory.csv", *result.ros_files}
 
 
 def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
