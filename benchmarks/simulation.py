@@ -5,7 +5,7 @@ each action is lowered from the objects' simulated poses and simulated
 before the next, and counts as a success when the simulated state is the one
 the task rules expect.  An episode stops at its first failure.
 
-    .venv/bin/python benchmarks/simulation.py [--transitions 50] [--chain 5] [--seed 0] [--tasks ...]
+    .venv/bin/python benchmarks/simulation.py [--transitions 50] [--chain 5] [--seed 0] [--tasks ...] [--robot fr3]
 """
 from __future__ import annotations
 
@@ -42,6 +42,7 @@ def main() -> int:
     parser.add_argument("--transitions", type=int, default=50)
     parser.add_argument("--chain", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--robot", default="panda", help="the arm the trajectories are timed for (panda, fr3)")
     args = parser.parse_args()
     print("| task | transitions simulated | success | real-time factor | placement error median mm | max mm | "
           "wall s per transition |")
@@ -55,7 +56,7 @@ def main() -> int:
         bar = tqdm(total=args.transitions, desc=task, unit="transition", file=sys.stderr)
         while done < args.transitions:
             start, actions = random_episode(task, rng, min(args.chain, args.transitions - done))
-            result = execute(task, start, actions, None, html=False, log=lambda _: None)
+            result = execute(task, start, actions, None, html=False, log=lambda _: None, robot=args.robot)
             for verdict in result.verdicts:
                 ok += verdict["success"]
                 if verdict["placement_error_m"] is not None:

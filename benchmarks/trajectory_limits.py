@@ -171,7 +171,8 @@ def main() -> int:
               f"{r['velocity']:.3f} / {r['acceleration']:.3f} / {r['jerk']:.3f} | {e['min_margin']:.3f} | "
               f"{e['on_path']:.2g} | {e['median_s']:.2f} ({e['before_median_s']:.2f}) | {e['ratio']:.3f} |")
     if any(e["toppra"] for e in table):
-        print("\n| robot | task | transitions | TOPP-RA / Ruckig motion time, median | TOPP-RA worst jerk / limit at 1 kHz |")
+        print("\n| robot | task | transitions | TOPP-RA / Ruckig motion time, median | "
+              "TOPP-RA worst jerk / limit at 1 kHz |")
         print("|---|---|---|---|---|")
         for e in table:
             if e["toppra"]:

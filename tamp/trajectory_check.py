@@ -40,7 +40,7 @@ class CheckReport:
     robot: str
     motions: int = 0
     samples: int = 0
-    worst: dict = field(default_factory=dict)          # velocity/acceleration/jerk -> per-joint worst ratio to the limit
+    worst: dict = field(default_factory=dict)          # velocity/acceleration/jerk -> per joint, worst ratio to limit
     position_margin_rad: np.ndarray = field(default_factory=lambda: np.full(7, np.inf))   # per joint, nearest approach
 
     @property
@@ -69,6 +69,8 @@ def load_motions(path: str | Path) -> list[Motion]:
         text = path.read_text()
     except OSError as e:
         raise BadInput(f"cannot read {path}: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise BadInput(f"{path} is not a text file (JSON or YAML)") from None
     try:
         if path.suffix in (".yaml", ".yml"):
             import yaml
@@ -89,7 +91,7 @@ def load_motions(path: str | Path) -> list[Motion]:
             return [_from_ros(doc["trajectory"], "trajectory")]
         if "q" in doc and "t" in doc:
             return [_from_samples(doc)]
-    except (KeyError, TypeError, ValueError, IndexError) as e:
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
         raise BadInput(f"{path} is not a well-formed trajectory: {e}") from None
     raise BadInput(f"{path} is neither a trajectory.json nor a ROS 2 JointTrajectory export")
 
@@ -202,7 +204,7 @@ def check_file(path: str | Path, robot: Robot) -> CheckReport:
 
 
 def report_table(report: CheckReport) -> str:
-    """Markdown: per limit, each joint's worst ratio to the robot's limit, and its nearest approach to a position limit."""
+    """Markdown: per joint, its nearest approach to a position limit and its worst ratio to each other limit."""
     lines = ["| limit | " + " | ".join(f"joint {j}" for j in range(1, 8)) + " |", "|---" * 8 + "|"]
     lines.append("| position margin (rad) | " + " | ".join(f"{x:.3f}" for x in report.position_margin_rad) + " |")
     for name in LIMITS:

@@ -10,8 +10,8 @@ from conftest import ROOT
 from pipeline.demo import demo_states
 
 BM = "box_manipulation"
-PLAN_KEYS = {"task", "start_node", "goal_node", "nodes", "states", "actions", "motion", "simulation",
-             "trajectory_file", "html_file", "timings"}
+PLAN_KEYS = {"task", "start_node", "goal_node", "nodes", "states", "actions", "motion", "simulation", "robot",
+             "ros2_files", "trajectory_file", "html_file", "timings"}
 
 
 def _render(task, state, path, view=None, seed=1, distractors=0):
@@ -68,6 +68,21 @@ def test_plan_end_to_end_executes_and_verifies_the_goal(images, tmp_path, capsys
     for key in ("trajectory_file", "html_file", "storyboard_file"):
         assert doc[key] and (out / doc[key].split("/")[-1]).exists()
     assert len(doc["states"]) == len(doc["nodes"]) == 2
+    assert doc["robot"] == "panda" and doc["ros2_files"] == ["ros2/action_01.yaml", "ros2/action_01.json"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert all((out / name).is_file() and name in manifest["files"] for name in doc["ros2_files"])
+
+
+def test_demo_writes_ros2_goals_that_pass_the_checker(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code, stdout, err = _run(capsys, "demo", "--task", "box_stacking", "--seed", "1", "--no-html", "--robot", "fr3",
+                             "--out", str(out), "--json")
+    assert code == 0, err
+    doc = json.loads(stdout)
+    assert doc["robot"] == "fr3" and len(doc["ros2_files"]) == 2 * len(doc["actions"]) > 0
+    for name in ["trajectory.json", *doc["ros2_files"]]:
+        code, text, err = _run(capsys, "check-trajectory", str(out / name), "--robot", "fr3")
+        assert code == 0 and "verdict: ok" in text, (name, text, err)
 
 
 def test_plan_without_simulation_and_with_the_task_recognised(images, tmp_path, capsys):
@@ -222,6 +237,7 @@ def test_a_reused_output_folder_holds_only_the_new_plan(images, tmp_path, capsys
     code, stdout, err = _run(capsys, *args, "--no-sim", "--json")
     assert code == 0, err
     assert not (out / "trajectory.json").exists() and not (out / "final.png").exists()
+    assert not (out / "ros2").exists()                      # the previous plan's ROS 2 goals went with it
     assert json.loads((out / "plan.json").read_text())["verdict"] == "not simulated"
     foreign = tmp_path / "foreign"
     foreign.mkdir()
