@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.defaults import CARRY_TCP_ACCEL_M_S2, CARRY_TCP_SPEED_M_S, TIMING_SHARE
 from scenes.layout import cell_of
 from scenes.rules import Action
 from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, closing_width_m,
@@ -27,7 +28,7 @@ from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, app
 from tamp.ik import solve_ik
 from tamp.motion import plan_path
 from tamp.scene import DENSE_STEP_RAD, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
-from tamp.timing import Curve, Trajectory, build_trajectory, path_curves
+from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
 EXTRA_SEEDS = ((0.0, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785), (0.0, -0.3, 0.0, -2.6, 0.0, 2.3, 0.785),
@@ -261,8 +262,11 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
             reasons.append(reason)
             continue
         segments, curves = found
-        pieces = [("gripper", name, name) if method == "gripper" else ("move", curves[name], name)
-                  for name, method, path, _ in segments]
+        carrying = MoveLimits(TIMING_SHARE, CARRY_TCP_SPEED_M_S, CARRY_TCP_ACCEL_M_S2,
+                              lambda q: scene.tcp_pose(q).translation())
+        pieces = [("gripper", name, name) if method == "gripper" else
+                  ("move", curves[name], name, carrying if model == "held" else MoveLimits())
+                  for name, method, path, model in segments]
         trajectory = build_trajectory(pieces, q_start, robot=scene.robot)
         scene.set_objects(poses)
         return ActionMotion(action, True, "", grasp.name, target.index, segments, trajectory,

@@ -120,30 +120,56 @@ def _split(points: np.ndarray, tol_rad: float) -> list[Curve]:
     return _split(points[:k + 1], tol_rad) + _split(points[k:], tol_rad)
 
 
-def curve_rate_limits(curve: Curve, robot: Robot, share: float = TIMING_SHARE) -> tuple[float, float, float]:
+@dataclass(frozen=True)
+class MoveLimits:
+    """How fast one move may go: a share of the robot's joint limits, and for a carried object caps on the TCP.
+
+    `share`: of all three joint limits, or (velocity, acceleration, jerk) shares; `tcp_of(q)` gives the TCP's
+    position (m) where a cap is set."""
+    share: object = TIMING_SHARE
+    tcp_speed_m_s: float | None = None
+    tcp_accel_m_s2: float | None = None
+    tcp_of: object = None
+
+
+def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimits()) -> tuple[float, float, float]:
     """Bounds on s', s'', s''' that keep every joint within `share` of the robot's limits along the curve.
 
     A straight curve (dq/ds constant) spends the whole budget on the s terms;
     a spline splits the acceleration budget in two and the jerk budget in three.
     """
-    v, a, j = (share * robot.limits(kind) for kind in "vaj")
+    shares = np.broadcast_to(np.asarray(limits.share, float), (3,))
+    v, a, j = (f * robot.limits(kind) for f, kind in zip(shares, "vaj"))
     s = curve.samples()
     d1 = np.maximum(np.max(np.abs(curve.at(s, 1)), axis=0), 1e-9)
     s_dot = float(np.min(v / d1))
     if curve.straight:
-        return s_dot, float(np.min(a / d1)), float(np.min(j / d1))
-    d2 = np.maximum(np.max(np.abs(curve.at(s, 2)), axis=0), 1e-9)
-    d3 = np.maximum(np.max(np.abs(curve.at(s, 3)), axis=0), 1e-9)
-    s_dot = min(s_dot, float(np.min(np.sqrt(a / 2 / d2))), float(np.min(np.cbrt(j / 3 / d3))))
-    s_ddot = min(float(np.min(a / 2 / d1)), float(np.min(j / 9 / (d2 * s_dot))))
-    return s_dot, s_ddot, float(np.min(j / 3 / d1))
+        s_ddot, s_dddot = float(np.min(a / d1)), float(np.min(j / d1))
+    else:
+        d2 = np.maximum(np.max(np.abs(curve.at(s, 2)), axis=0), 1e-9)
+        d3 = np.maximum(np.max(np.abs(curve.at(s, 3)), axis=0), 1e-9)
+        s_dot = min(s_dot, float(np.min(np.sqrt(a / 2 / d2))), float(np.min(np.cbrt(j / 3 / d3))))
+        s_ddot = min(float(np.min(a / 2 / d1)), float(np.min(j / 9 / (d2 * s_dot))))
+        s_dddot = float(np.min(j / 3 / d1))
+    if limits.tcp_of is not None and (limits.tcp_speed_m_s or limits.tcp_accel_m_s2):
+        # TCP speed |dp/ds| s', acceleration at most |dp/ds| s'' + |d2p/ds2| s'^2 (half the cap each)
+        p = np.array([limits.tcp_of(q) for q in curve.at(s)])
+        dp = np.gradient(p, s, axis=0)
+        c1 = max(float(np.max(np.linalg.norm(dp, axis=1))), 1e-9)
+        c2 = max(float(np.max(np.linalg.norm(np.gradient(dp, s, axis=0), axis=1))), 1e-9)
+        if limits.tcp_speed_m_s:
+            s_dot = min(s_dot, limits.tcp_speed_m_s / c1)
+        if limits.tcp_accel_m_s2:
+            s_dot = min(s_dot, float(np.sqrt(limits.tcp_accel_m_s2 / 2 / c2)))
+            s_ddot = min(s_ddot, limits.tcp_accel_m_s2 / 2 / c1)
+    return s_dot, s_ddot, s_dddot
 
 
-def time_curve(curve: Curve, robot: Robot = PANDA, share: float = TIMING_SHARE):
+def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimits()):
     """(q, v, a) every SAMPLE_DT from rest at the curve's start to rest at its end (both ends included)."""
     from ruckig import DurationDiscretization, InputParameter, Result, Ruckig
     from ruckig import Trajectory as RuckigTrajectory
-    s_dot, s_ddot, s_dddot = curve_rate_limits(curve, robot, share)
+    s_dot, s_ddot, s_dddot = curve_rate_limits(curve, robot, limits)
     otg, inp, profile = Ruckig(1, SAMPLE_DT), InputParameter(1), RuckigTrajectory(1)
     inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
     inp.target_position, inp.target_velocity, inp.target_acceleration = [curve.length], [0.0], [0.0]
@@ -163,7 +189,7 @@ def time_curve(curve: Curve, robot: Robot = PANDA, share: float = TIMING_SHARE):
 
 
 def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN, robot: Robot = PANDA) -> Trajectory:
-    """`pieces`: ("move", waypoints or [Curve, ...], name) or ("gripper", "close" | "open", name), in order."""
+    """`pieces`: ("move", waypoints or [Curve, ...], name[, MoveLimits]) or ("gripper", "close" | "open", name)."""
     q_now, g_now = np.asarray(q_start, float), gripper_start
     zero = np.zeros_like(q_now)
     qs, vs, accs, gs, events, segments = [q_now[None]], [zero[None]], [zero[None]], [np.array([g_now])], [], []
@@ -174,12 +200,13 @@ def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN, robot:
         qs.append(q); vs.append(v); accs.append(a); gs.append(g)
         count += len(q)
 
-    for kind, arg, name in pieces:
+    for kind, arg, name, *options in pieces:
         begin = count - 1
         if kind == "move":
+            limits = options[0] if options else MoveLimits()
             curves = arg if arg and isinstance(arg[0], Curve) else path_curves(arg)
             for curve in curves:
-                q, v, a = time_curve(curve, robot)
+                q, v, a = time_curve(curve, robot, limits)
                 emit(q[1:], v[1:], a[1:], np.full(len(q) - 1, g_now))
             if curves:
                 q_now = curves[-1].points[-1]
