@@ -81,9 +81,10 @@ SUPPORT_HALF = 5                # confidence: an edge backed by n action pairs s
 
 # -- trajectories for the real arm (tamp/timing.py, scenes/robots.py) ----------------------
 TIMING_SHARE = 0.9              # velocities, accelerations and jerks stay within this share of the robot's limits
-CARRY_TCP_SPEED_M_S = 1.0       # while an object is carried (lift, transfer, lowering) the TCP moves at most this fast
-CARRY_TCP_ACCEL_M_S2 = 4.0      # and accelerates at most this much (unbounded, RRT transfers reached 1.9 m/s and
-                                # 9-12 m/s2, and a held jar toppled)
+CARRY_TCP_SPEED_M_S = 1.5       # while an object is carried (lift, transfer, lowering) the TCP moves at most this fast
+CARRY_TCP_ACCEL_M_S2 = 6.0      # and accelerates at most this much. Unbounded, RRT transfers reached 1.9 m/s and
+                                # 9-12 m/s2 and a held jar toppled (shelf 47 of 50 simulated); 1.0 / 4.0 and 1.5 / 6.0
+                                # both simulated 100 of 100 shelf transitions of the validation seeds 1 and 2
 ON_PATH_TOL_RAD = 0.005         # a timed sample stays this close (each joint) to the collision-checked path
 POSITION_MARGIN_RAD = 0.06      # planned configurations keep this far inside the robot's position limits
                                 # (0.05 asked, plus the 0.005 a spline may stray from its checked segments)
