@@ -477,6 +477,11 @@ def _flag_of(parser: argparse.ArgumentParser, command: str, field: str | None) -
     return next((a.option_strings[0] for a in sub._actions if a.dest == field and a.option_strings), None)
 
 
+def _uses_drake(args) -> bool:
+    """Whether the command may load Drake (~0.1 s): a plan without simulation and the checker do not."""
+    return not (args.command == "check-trajectory" or (args.command == "plan" and args.no_sim))
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -487,9 +492,10 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as done:              # --help (0) or a usage error, already said in one line (2)
         return int(done.code or 0)
-    import logging
-    import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
-    logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
+    if _uses_drake(args):
+        import logging
+        import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
+        logging.getLogger("drake").setLevel(logging.WARNING)   # its INFO lines (meshcat port, contexts) are noise here
     signal.signal(signal.SIGTERM, _interrupt)   # a kill stops as cleanly as Ctrl-C
     # After Ctrl-C stops worker processes, multiprocessing's resource tracker cleans their semaphores up and
     # warns about each; the tracker inherits this filter, so "interrupted" stays the one line said.

@@ -58,14 +58,41 @@ def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(d, 0.0)
 
 
+COLOUR_FLOOR_QUANTILE = 0.9     # an ordinary training picture's colour distance to its nearest neighbour
+
+
+def appearance_reaches(signatures: np.ndarray, colours: np.ndarray | None) -> dict:
+    """How far a training image lies from its nearest neighbour (leave one out): the farthest layout
+    distance, and for the colours the farthest and the COLOUR_FLOOR_QUANTILE.  Constants of a run, kept
+    in appearance.npz so that planning need not compare thousands of images with each other."""
+    d = signature_distances(signatures, signatures)
+    np.fill_diagonal(d, np.inf)
+    out = {"layout_reach": float(d.min(1).max())}
+    if colours is not None:
+        c = np.asarray(colours, np.float64)      # squared distances by one matrix product (no n x n x D array)
+        square = (c * c).sum(1)
+        d = np.maximum(square[:, None] + square[None, :] - 2.0 * (c @ c.T), 0.0)
+        np.fill_diagonal(d, np.inf)
+        nearest = d.min(1)
+        out.update(colour_reach=float(nearest.max()), colour_floor=float(np.quantile(nearest, COLOUR_FLOOR_QUANTILE)))
+    return out
+
+
+def save_appearance(folder: Path, signatures: np.ndarray, colours: np.ndarray) -> None:
+    """FOLDER/appearance.npz: the signatures (layout as float16) and their reaches."""
+    signatures = np.asarray(signatures).astype(np.float16)
+    reaches = appearance_reaches(signatures.astype(np.float32), colours)
+    np.savez_compressed(Path(folder) / "appearance.npz", signatures=signatures, colours=np.asarray(colours, np.float32),
+                        **{k: np.float64(v) for k, v in reaches.items()})
+
+
 def write_appearance(folder: Path, train_dir: Path, images: list[str], seed: int = 0) -> None:
     """FOLDER/appearance.npz: layout and colour signatures of a seeded sample of the training images."""
     import cv2
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(images), size=min(APPEARANCE_IMAGES, len(images)), replace=False)
     rgbs = [cv2.imread(str(train_dir / images[i]), cv2.IMREAD_COLOR)[:, :, ::-1] for i in sorted(pick)]
-    np.savez_compressed(Path(folder) / "appearance.npz", signatures=np.stack([signature(x) for x in rgbs]).astype(np.float16),
-                        colours=np.stack([colour_signature(x) for x in rgbs]))
+    save_appearance(folder, np.stack([signature(x) for x in rgbs]), np.stack([colour_signature(x) for x in rgbs]))
 
 
 def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path, task: str) -> dict:
@@ -95,10 +122,13 @@ def write_nodes(folder: Path, roadmap, encodings: dict, train_dir: Path, task: s
     return doc
 
 
-def load_appearance(run: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """(layout signatures, colour signatures or None for a run written before they were kept)."""
+def load_appearance(run: str | Path) -> tuple[np.ndarray, np.ndarray | None, dict]:
+    """(layout signatures, colour signatures or None for a run written before they were kept, their reaches:
+    {} for a run written before they were kept)."""
     with np.load(Path(run) / "appearance.npz", allow_pickle=False) as f:
-        return f["signatures"].astype(np.float32), (f["colours"].astype(np.float32) if "colours" in f else None)
+        reaches = {k: float(f[k]) for k in ("layout_reach", "colour_reach", "colour_floor") if k in f}
+        return (f["signatures"].astype(np.float32), (f["colours"].astype(np.float32) if "colours" in f else None),
+                reaches)
 
 
 def load_nodes(run: str | Path) -> list[dict]:

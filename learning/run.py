@@ -113,6 +113,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
               encodings: dict, roadmap, force: bool = False, extra: dict | None = None) -> Path:
     """Write every file of a run under a temporary name, then rename it into place whole."""
     from safetensors.numpy import save_file
+    from learning.models.encode import ONNX_FILE, export_onnx
     from learning.nodes import write_appearance, write_nodes
     out = Path(out)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
@@ -122,6 +123,7 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
     try:
         tensors = {k: np.ascontiguousarray(v) for k, v in model_tensors(model).items()}
         save_file(tensors, str(tmp / "weights.safetensors"), metadata={"format": RUN_FORMAT, "model": cfg.model})
+        export_onnx(model, cfg.image_size, tmp / ONNX_FILE)
         keys = sorted({k for r in curves for k in r})
         (tmp / "curves.csv").write_text(",".join(keys) + "\n" + "\n".join(
             ",".join(f"{r.get(k, '')}" for k in keys) for r in curves) + "\n")
@@ -164,17 +166,24 @@ def training_split(run: str | Path, config: dict) -> Path:
     return Path(run) / config["data"]
 
 
-def load_run(run: str | Path):
-    """(model, config dict) of a run folder, after checking it is ours and unchanged."""
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
-    from learning.models.make import make_model
+def checked_config(run: str | Path) -> dict:
+    """config.json of a run folder, after checking the folder is ours, complete and unchanged."""
     run = Path(run)
     config = read_config(run)
     missing = [name for name in RUN_FILES if not (run / name).exists()]
     if missing:
         raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
     artefacts.check_manifest(run, "run", RUN_FILES)     # every file, the weights included, unchanged since training
+    return config
+
+
+def load_run(run: str | Path):
+    """(model, config dict) of a run folder, after checking it is ours and unchanged."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+    from learning.models.make import make_model
+    run = Path(run)
+    config = checked_config(run)
     weights = run / "weights.safetensors"
     try:
         tensors = load_file(str(weights))
@@ -207,9 +216,9 @@ class Run:
     nodes: list                             # nodes.json entries (believed state, image)
     appearance: np.ndarray                  # signatures of training images (learning.nodes), to recognise the task
     distractors: int = 0                    # as in its training data: what the camera checks render
-    appearance_reach: float | None = None   # filled on first use
+    appearance_reach: float | None = None   # from appearance.npz (an older run's: filled on first use)
     colours: np.ndarray | None = None       # colour signatures of the same images (None: an older run)
-    colour_reach: tuple | None = None       # filled on first use (pipeline.choose_run)
+    colour_reach: tuple | None = None       # (farthest, floor), as appearance_reach (pipeline.choose_run)
 
     def encode(self, rgbs: list[np.ndarray]) -> np.ndarray:
         """Square uint8 images of any size -> their encodings, resized as the training images were."""
@@ -225,18 +234,28 @@ class Run:
 
 def load_planning_run(run: str | Path) -> Run:
     """Everything of a run folder that planning uses, checked complete."""
+    from learning.models.encode import ONNX_FILE, OnnxEncoder
     from learning.nodes import load_appearance, load_nodes
     from learning.roadmap import Roadmap
     run = Path(run)
-    model, config = load_run(run)
+    config = checked_config(run)
+    if (run / ONNX_FILE).is_file() and artefacts.read_manifest(run)["files"].get(ONNX_FILE):
+        try:
+            model = OnnxEncoder(run / ONNX_FILE)        # no torch: the exported encoder (signed like the weights)
+        except Exception as error:      # OpenCV's own error type: the file is not a network it reads
+            raise BadRun(f"{run / ONNX_FILE} is not a readable ONNX encoder: {str(error).splitlines()[0]}") from None
+    else:
+        model, config = load_run(run)
     try:
         roadmap = Roadmap.load(run)
         nodes = load_nodes(run)
-        appearance, colours = load_appearance(run)
+        appearance, colours, reaches = load_appearance(run)
         meta = json.loads((run / "meta.json").read_text())
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as error:
         raise BadRun(f"run {run} has an unreadable roadmap, nodes, appearance or meta file: {error}") from None
     if len(nodes) != roadmap.n_nodes:
         raise BadRun(f"run {run}: nodes.json describes {len(nodes)} nodes, its roadmap has {roadmap.n_nodes}")
+    colour_reach = (reaches["colour_reach"], reaches["colour_floor"]) if "colour_reach" in reaches else None
     return Run(run, config["task"], model, config, roadmap, nodes, appearance,
-               distractors=int(meta.get("distractors", 0) or 0), colours=colours)
+               distractors=int(meta.get("distractors", 0) or 0), colours=colours,
+               appearance_reach=reaches.get("layout_reach"), colour_reach=colour_reach)

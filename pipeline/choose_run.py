@@ -51,11 +51,9 @@ def load_planning_run(path: str | Path) -> Run:
 
 def _appearance_reach(run: Run) -> float:
     """How far from its nearest neighbour a training image of this run can lie (leave one out, max)."""
-    if run.appearance_reach is None:
-        from learning.nodes import signature_distances
-        d = signature_distances(run.appearance, run.appearance)
-        np.fill_diagonal(d, np.inf)
-        run.appearance_reach = float(d.min(1).max())
+    if run.appearance_reach is None:            # a run written before appearance.npz kept it
+        from learning.nodes import appearance_reaches
+        run.appearance_reach = appearance_reaches(run.appearance, None)["layout_reach"]
     return run.appearance_reach
 
 
@@ -89,11 +87,10 @@ GREY_CHROMA = 3     # grey levels: an image whose pixels almost all have R, G an
 def _colour_reach(run: Run) -> tuple[float, float]:
     """How far from its nearest neighbour a training image's colours lie (leave one out): the farthest, and
     the COLOUR_FLOOR_QUANTILE of them (an ordinary picture's distance)."""
-    if run.colour_reach is None:
-        d = ((run.colours[:, None, :] - run.colours[None, :, :]) ** 2).sum(-1)
-        np.fill_diagonal(d, np.inf)
-        nearest = d.min(1)
-        run.colour_reach = (float(nearest.max()), float(np.quantile(nearest, COLOUR_FLOOR_QUANTILE)))
+    if run.colour_reach is None:                # a run written before appearance.npz kept it
+        from learning.nodes import appearance_reaches
+        reaches = appearance_reaches(run.appearance[:1], run.colours)
+        run.colour_reach = (reaches["colour_reach"], reaches["colour_floor"])
     return run.colour_reach
 
 
@@ -128,8 +125,8 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
 # Chosen on the validation splits of the defaults' datasets (120 images a task; benchmarks/colour_check.py):
 # no render, JPEG 70 or 0.8-exposure copy refused, 0-2 % of noise-sigma-8 copies; 98-100 % of red-blue swaps
 # and 86-100 % of +-30 degree hue turns refused (docs/results.md).
-COLOUR_RATIO = 3.0              # the undone picture must be this much nearer the training images ...
-COLOUR_FLOOR_QUANTILE = 0.9     # ... and the picture itself farther than 90 % of the training images are
+COLOUR_RATIO = 3.0              # the undone picture must be this much nearer the training images, and the
+                                # picture itself farther than learning.nodes.COLOUR_FLOOR_QUANTILE of them are
 
 
 def _swap_red_blue(rgb: np.ndarray) -> np.ndarray:

@@ -50,6 +50,12 @@ def test_every_model_trains_and_round_trips(data, tmp_path, model):
     loaded, _ = load_run(run)
     images = load_images(load_pairs(data / "train"), SIZE)
     assert np.array_equal(encode(loaded, images), saved["z"])        # save/load: identical encodings
+    # Planning reads the exported encoder through OpenCV (no torch): the same encodings, to float rounding.
+    from learning.run import load_planning_run
+    planning = load_planning_run(run)
+    assert (run / "encoder.onnx").exists() == (loaded.net is not None)
+    assert np.allclose(encode(planning.model, images), saved["z"], atol=1e-4)
+    assert planning.appearance_reach is not None and planning.colour_reach is not None
 
 
 @pytest.mark.parametrize("model", ["ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese"])

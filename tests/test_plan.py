@@ -1,6 +1,8 @@
 """`plan` end to end on the shipped default run: images -> nodes -> actions -> simulated execution -> checks."""
 import json
 import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -71,6 +73,14 @@ def test_plan_end_to_end_executes_and_verifies_the_goal(images, tmp_path, capsys
     assert doc["robot"] == "panda" and doc["ros2_files"] == ["ros2/action_01.yaml", "ros2/action_01.json"]
     manifest = json.loads((out / "manifest.json").read_text())
     assert all((out / name).is_file() and name in manifest["files"] for name in doc["ros2_files"])
+
+
+def test_a_plan_without_simulation_never_imports_torch_or_drake(images, tmp_path):
+    code = ("import sys, cli; rc = cli.main(['plan', '--start', sys.argv[1], '--goal', sys.argv[2], '--no-sim', "
+            "'--out', sys.argv[3]]); print(rc, 'torch' in sys.modules, 'pydrake' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code, str(images / "start.png"), str(images / "goal.png"),
+                           str(tmp_path / "p")], capture_output=True, text=True, cwd=ROOT)
+    assert proc.stdout.splitlines()[-1].split() == ["0", "False", "False"], proc.stdout + proc.stderr
 
 
 def test_demo_writes_ros2_goals_that_pass_the_checker(tmp_path, capsys):
