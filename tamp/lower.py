@@ -71,8 +71,9 @@ MAX_STEP_JUMP_RAD = 0.3
 MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the start of its straight moves
 
 
-def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 8):
-    """The given seeds, then a fixed set of random ones within the joint limits."""
+def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
+    """The given seeds, then a fixed set of random ones within the joint range (16: with 8 one FR3 shelf
+    transition of 1528 found no place configuration; the first 8 are the same either way)."""
     rng = np.random.default_rng(11)
     return [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(n_random))]
 

@@ -27,6 +27,7 @@ GRIPPER_S = 0.4             # closing or opening, arm still
 SETTLE_S = 0.15             # after each gripper move
 FINGER_CLOSED = 0.0         # commanded finger position when squeezing (the object stops the pads)
 _DEVIATION_SAMPLES = 12     # spline samples a knot interval, for its distance from the chord
+DEVIATION_SHARE = 0.9       # of the tolerance, at those samples (the curve between them strayed up to 0.4 % further)
 
 
 @dataclass
@@ -111,7 +112,7 @@ def path_curves(path, tol_rad: float = ON_PATH_TOL_RAD) -> list[Curve]:
 
 def _split(points: np.ndarray, tol_rad: float) -> list[Curve]:
     curve = Curve(points)
-    if curve.straight or curve.deviation() <= tol_rad:
+    if curve.straight or curve.deviation() <= DEVIATION_SHARE * tol_rad:   # sampled: keep a margin
         return [curve]
     d = np.diff(points, axis=0)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
