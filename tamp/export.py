@@ -180,7 +180,8 @@ def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
     for n, motion in enumerate(motions):
         doc = ros_steps(motion, robot)
         stem = f"ros2/{ros_file_stem(n)}"
-        atomic_write(folder / f"{stem}.yaml", yaml.safe_dump(doc, sort_keys=False, width=120).encode())
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)     # libyaml's: ~10x faster on 2500 points
+        atomic_write(folder / f"{stem}.yaml", yaml.dump(doc, Dumper=dumper, sort_keys=False, width=120).encode())
         atomic_write(folder / f"{stem}.json", json.dumps(doc).encode())
         names += [f"{stem}.yaml", f"{stem}.json"]
     return names

@@ -74,7 +74,7 @@ def load_motions(path: str | Path) -> list[Motion]:
     try:
         if path.suffix in (".yaml", ".yml"):
             import yaml
-            doc = yaml.safe_load(text)
+            doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))     # libyaml's: 6x faster
         else:
             doc = json.loads(text)
     except Exception as e:      # any parser error is the file's fault
