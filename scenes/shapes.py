@@ -74,20 +74,27 @@ class Part:
     collision: bool = True
 
 
-def shape_parts(spec: ObjectSpec) -> list[Part]:
-    """The primitives (or meshes) that make up one object, as Parts."""
+def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
+    """The primitives (or meshes) that make up one object, as Parts.
+
+    `analytic_feet`: each 8-sided collision foot as the cylinder around it (a superset), for the motion
+    planner's checker, where adding a Convex shape costs ~5 ms and objects are added at every stage."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
     from pydrake.math import RigidTransform
 
     def at(z, x=0.0, y=0.0):
         return RigidTransform([x, y, z])
 
+    def foot(r):
+        if analytic_feet:
+            return Part(Cylinder(r, FOOT_HEIGHT_M), at(FOOT_HEIGHT_M / 2), None)
+        return Part(Convex(str(foot_mesh(r))), at(0.0), None)
+
     def standing(r, h, rgba):
         """A cylinder of radius r, height h from the base: drawn whole, colliding from its foot up."""
         body = h - FOOT_LIFT_M
         return [Part(Cylinder(r, h), at(h / 2), rgba, collision=False),
-                Part(Cylinder(r, body), at(FOOT_LIFT_M + body / 2), None),
-                Part(Convex(str(foot_mesh(r))), at(0.0), None)]
+                Part(Cylinder(r, body), at(FOOT_LIFT_M + body / 2), None), foot(r)]
 
     c = spec.color
     s = spec.size
@@ -119,7 +126,7 @@ def shape_parts(spec: ObjectSpec) -> list[Part]:
     if spec.kind == "bowl":
         return [Part(Mesh(str(bowl_mesh(*s))), at(0.0), c, collision=False),
                 Part(Convex(str(bowl_hull_mesh(*s))), at(0.0), None),
-                Part(Convex(str(foot_mesh(bowl_base_radius(s[0])))), at(0.0), None)]
+                foot(bowl_base_radius(s[0]))]
     if spec.kind == "person":
         r, h = s
         return [Part(Capsule(r, h - 2 * r - 0.25), at((h - 0.25) / 2), c),

@@ -116,13 +116,13 @@ class PlanningScene:
             if key[0] == "stand":
                 pose = key[1]
                 X_WO = pose.transform()
-                for part in shape_parts(self.layout.objects[pose.index]):
+                for part in shape_parts(self.layout.objects[pose.index], analytic_feet=True):
                     if part.collision:
                         self.checker.AddCollisionShapeToFrame(group, self.plant.world_frame(), part.shape,
                                                               X_WO @ part.X_BG)
             else:
                 index, X_HO = held
-                for part in shape_parts(self.layout.objects[index]):
+                for part in shape_parts(self.layout.objects[index], analytic_feet=True):
                     if part.collision:
                         self.checker.AddCollisionShapeToBody(group, self.hand, part.shape, X_HO @ part.X_BG)
             self._groups[group] = key

@@ -239,7 +239,10 @@ def test_a_slow_command_says_what_it_does_within_a_second(world, tmp_path):
     waited = time.perf_counter() - t0
     proc.kill()
     proc.communicate()
-    assert first.strip().endswith("...") and waited < 1.5, (first, waited)     # 1 s, and a loaded machine's slack
+    # Within 1 s (and a loaded machine's slack): the status line, or, now that reading and locating take
+    # under a second, plan's own first progress line (the nodes found; the simulation follows).
+    said = first.strip().endswith("...") or "start node" in first
+    assert said and waited < 1.5, (first, waited)
 
 
 def test_a_stretched_frame_is_refused_or_planned_right(world, tmp_path, capsys):
