@@ -6,6 +6,7 @@ Prints a Markdown table; cuRobo's GPU planner reports a 0.031 s median, and
 we print our ratio to it.
 
     .venv/bin/python benchmarks/motion_planning.py [--tasks box_manipulation,...] [--limit N] [--csv FILE]
+        [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0]
 """
 from __future__ import annotations
 
@@ -22,9 +23,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from scenes.rules import TASKS, get_task          # noqa: E402
 from tamp.lower import lower_action               # noqa: E402
-from tamp.scene import PlanningScene, poses_for_state   # noqa: E402
+from tamp.scene import ObjectPose, PlanningScene, poses_for_state   # noqa: E402
 
 CUROBO_MEDIAN_S = 0.031
+
+
+def noisy(pose: ObjectPose, rng, planar_m: float, yaw_rad: float) -> ObjectPose:
+    """`pose` moved by up to `planar_m` in x and y and turned by up to `yaw_rad` (uniform)."""
+    if planar_m <= 0 and yaw_rad <= 0:
+        return pose
+    dx, dy = rng.uniform(-planar_m, planar_m, 2)
+    return ObjectPose(pose.index, (pose.xyz[0] + dx, pose.xyz[1] + dy, pose.xyz[2]),
+                      pose.yaw + rng.uniform(-yaw_rad, yaw_rad))
 
 
 def directed_transitions(task: str) -> list:
@@ -37,7 +47,13 @@ def main() -> int:
     parser.add_argument("--tasks", default=",".join(TASKS))
     parser.add_argument("--limit", type=int, default=0, help="first N transitions per task (0: all)")
     parser.add_argument("--csv", help="write one row per transition here")
+    parser.add_argument("--pose-noise-mm", type=float, default=0.0,
+                        help="each object off its nominal pose by up to this (uniform, planar), as the simulation "
+                             "leaves them (placement error median 2-3 mm, max ~10 mm)")
+    parser.add_argument("--yaw-noise-deg", type=float, default=0.0, help="and turned by up to this")
+    parser.add_argument("--seed", type=int, default=0, help="of the pose noise")
     args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
     rows, summary = [], []
     for task in args.tasks.split(","):
         cases = directed_transitions(task)
@@ -48,7 +64,9 @@ def main() -> int:
         setup_s = time.perf_counter() - t0
         times, ok, rrt, failures = [], 0, 0, []
         for state, action in tqdm(cases, desc=task, unit="transition", file=sys.stderr):
-            motion = lower_action(scene, poses_for_state(task, state), action, scene.home)
+            poses = [noisy(p, rng, args.pose_noise_mm / 1000, np.radians(args.yaw_noise_deg))
+                     for p in poses_for_state(task, state)]
+            motion = lower_action(scene, poses, action, scene.home)
             times.append(motion.planning_s)
             ok += motion.ok
             rrt += any(s[1] == "rrt_connect" for s in motion.segments)

@@ -219,20 +219,20 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
             segments.append((seg, paths[seg][0], paths[seg][1], model))
         else:
             segments.append((seg, "straight", paths[seg], model))
-    curves = {}
-    for seg, _, path, model in segments:
-        if path is not None:
-            scene.set_objects(*models[model])
-            curves[seg] = checked_curves(scene, path)
+    curves = {seg: checked_curves(scene, path, models[model]) for seg, _, path, model in segments if path is not None}
     return (segments, curves), ""
 
 
-def checked_curves(scene: PlanningScene, path) -> list[Curve]:
-    """The path's timing curves, each spline re-checked densely in the scene's current objects.
+def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:
+    """The path's timing curves, each spline re-checked densely with `objects` (set_objects' arguments).
 
-    A spline that touches anything falls back to its checked straight segments (stops at its waypoints)."""
+    A spline that touches anything falls back to its checked straight segments (stops at its waypoints).
+    Straight curves are the checked segments themselves: the objects are set only when a spline needs it
+    (setting them costs milliseconds)."""
     out = []
     for curve in path_curves(path):
+        if not curve.straight:
+            scene.set_objects(*objects)
         if curve.straight or scene.path_free_dense(curve.dense(DENSE_STEP_RAD)):
             out.append(curve)
         else:
