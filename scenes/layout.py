@@ -121,6 +121,9 @@ LAYOUTS: dict[str, Layout] = {
             "left": Camera(eye=(1.10, 0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
             "right": Camera(eye=(1.10, -0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
         },
+        # 7.5 ms: 100 of 100 simulated transitions on validation seeds 1 and 2, real-time factor ~1.5x that of
+        # 5 ms (10 ms: stacks wobble at rest and topple, 86 %); the shelf at 7.5 ms lost 3 of 50 (kept at 5 ms)
+        sim_time_step_s=0.0075,
     ),
     "shelf_arrangement": Layout(
         task="shelf_arrangement",
