@@ -32,7 +32,8 @@ from tamp.export import ros_steps                               # noqa: E402
 from tamp.lower import lower_action                             # noqa: E402
 from tamp.scene import PlanningScene, poses_for_state           # noqa: E402
 from tamp.timing import SAMPLE_DT                               # noqa: E402
-from tamp.trajectory_check import LIMITS, Motion, _from_ros, check_motions, derivatives   # noqa: E402
+from tamp.trajectory_check import (LIMITS, Motion, check_motions, derivatives,   # noqa: E402
+                                   motion_of_joint_trajectory)
 
 HERE = Path(__file__).resolve().parent
 
@@ -123,7 +124,7 @@ def main() -> int:
                     report = check_motions([Motion("samples", traj.q, traj.v[[0, -1]], traj.a[[0, -1]],
                                                    list(robot.joint_names))], robot)
                     ros = ros_steps(motion, robot)
-                    ros_report = check_motions([_from_ros(s["goal"]["trajectory"], f"step {k}")
+                    ros_report = check_motions([motion_of_joint_trajectory(s["goal"]["trajectory"], f"step {k}")
                                                 for k, s in enumerate(ros["steps"])
                                                 if s["kind"] == "follow_joint_trajectory"], robot)
                     passed += report.ok

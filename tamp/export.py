@@ -33,7 +33,7 @@ import numpy as np
 from core.defaults import ROS_SAMPLE_DT
 from core.files import atomic_write
 from scenes.panda import FINGER_OPEN
-from scenes.robots import PANDA, Robot, get_robot
+from scenes.robots import PANDA, Robot
 from tamp.timing import SAMPLE_DT, Trajectory
 
 FORMAT = "visual-tamp trajectory v2"
@@ -186,7 +186,3 @@ def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
         names += [f"{stem}.yaml", f"{stem}.json"]
     return names
 
-
-def robot_of(document: dict) -> Robot:
-    """The robot an exported document names."""
-    return get_robot(document.get("robot", PANDA.name))

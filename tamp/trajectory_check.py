@@ -83,12 +83,12 @@ def load_motions(path: str | Path) -> list[Motion]:
         raise BadInput(f"{path} holds no trajectory")
     try:
         if "steps" in doc:
-            return [_from_ros(step["goal"]["trajectory"], f"step {k + 1}")
+            return [motion_of_joint_trajectory(step["goal"]["trajectory"], f"step {k + 1}")
                     for k, step in enumerate(doc["steps"]) if step.get("kind") == "follow_joint_trajectory"]
         if "points" in doc:
-            return [_from_ros(doc, "trajectory")]
+            return [motion_of_joint_trajectory(doc, "trajectory")]
         if "trajectory" in doc and "points" in doc["trajectory"]:
-            return [_from_ros(doc["trajectory"], "trajectory")]
+            return [motion_of_joint_trajectory(doc["trajectory"], "trajectory")]
         if "q" in doc and "t" in doc:
             return [_from_samples(doc)]
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
@@ -113,7 +113,7 @@ def _seconds(stamp) -> float:
     return float(stamp["sec"]) + float(stamp["nanosec"]) * 1e-9
 
 
-def _from_ros(trajectory: dict, label: str) -> Motion:
+def motion_of_joint_trajectory(trajectory: dict, label: str) -> Motion:
     points = trajectory["points"]
     if len(points) < 2:
         raise ValueError(f"{label}: fewer than two points")
