@@ -61,20 +61,30 @@ def signature_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 COLOUR_FLOOR_QUANTILE = 0.9     # an ordinary training picture's colour distance to its nearest neighbour
 
 
-def appearance_reaches(signatures: np.ndarray, colours: np.ndarray | None) -> dict:
-    """How far a training image lies from its nearest neighbour (leave one out): the farthest layout
-    distance, and for the colours the farthest and the COLOUR_FLOOR_QUANTILE.  Constants of a run, kept
-    in appearance.npz so that planning need not compare thousands of images with each other."""
+def layout_reach(signatures: np.ndarray) -> float:
+    """The farthest any training image's layout lies from its nearest neighbour (leave one out)."""
     d = signature_distances(signatures, signatures)
     np.fill_diagonal(d, np.inf)
-    out = {"layout_reach": float(d.min(1).max())}
+    return float(d.min(1).max())
+
+
+def colour_reaches(colours: np.ndarray) -> tuple[float, float]:
+    """Each training image's squared colour distance to its nearest neighbour (leave one out): the farthest,
+    and the COLOUR_FLOOR_QUANTILE (an ordinary picture's)."""
+    c = np.asarray(colours, np.float64)      # squared distances by one matrix product (no n x n x D array)
+    square = (c * c).sum(1)
+    d = np.maximum(square[:, None] + square[None, :] - 2.0 * (c @ c.T), 0.0)
+    np.fill_diagonal(d, np.inf)
+    nearest = d.min(1)
+    return float(nearest.max()), float(np.quantile(nearest, COLOUR_FLOOR_QUANTILE))
+
+
+def appearance_reaches(signatures: np.ndarray, colours: np.ndarray | None) -> dict:
+    """The reaches of a run's training images: constants kept in appearance.npz, so that planning need not
+    compare thousands of images with each other."""
+    out = {"layout_reach": layout_reach(signatures)}
     if colours is not None:
-        c = np.asarray(colours, np.float64)      # squared distances by one matrix product (no n x n x D array)
-        square = (c * c).sum(1)
-        d = np.maximum(square[:, None] + square[None, :] - 2.0 * (c @ c.T), 0.0)
-        np.fill_diagonal(d, np.inf)
-        nearest = d.min(1)
-        out.update(colour_reach=float(nearest.max()), colour_floor=float(np.quantile(nearest, COLOUR_FLOOR_QUANTILE)))
+        out["colour_reach"], out["colour_floor"] = colour_reaches(colours)
     return out
 
 

@@ -166,15 +166,16 @@ def training_split(run: str | Path, config: dict) -> Path:
     return Path(run) / config["data"]
 
 
-def checked_config(run: str | Path) -> dict:
-    """config.json of a run folder, after checking the folder is ours, complete and unchanged."""
+def checked_config(run: str | Path) -> tuple[dict, dict]:
+    """(config.json, the manifest's file digests) of a run folder, after checking it is ours, complete and
+    unchanged."""
     run = Path(run)
     config = read_config(run)
     missing = [name for name in RUN_FILES if not (run / name).exists()]
     if missing:
         raise BadRun(f"run {run} is incomplete: it has no {', '.join(missing)}")
-    artefacts.check_manifest(run, "run", RUN_FILES)     # every file, the weights included, unchanged since training
-    return config
+    manifest = artefacts.check_manifest(run, "run", RUN_FILES)   # every file, the weights included, unchanged
+    return config, manifest["files"]
 
 
 def load_run(run: str | Path):
@@ -183,7 +184,7 @@ def load_run(run: str | Path):
     from safetensors.numpy import load_file
     from learning.models.make import make_model
     run = Path(run)
-    config = checked_config(run)
+    config, _ = checked_config(run)
     weights = run / "weights.safetensors"
     try:
         tensors = load_file(str(weights))
@@ -238,8 +239,8 @@ def load_planning_run(run: str | Path) -> Run:
     from learning.nodes import load_appearance, load_nodes
     from learning.roadmap import Roadmap
     run = Path(run)
-    config = checked_config(run)
-    if (run / ONNX_FILE).is_file() and artefacts.read_manifest(run)["files"].get(ONNX_FILE):
+    config, signed = checked_config(run)
+    if ONNX_FILE in signed:
         try:
             model = OnnxEncoder(run / ONNX_FILE)        # no torch: the exported encoder (signed like the weights)
         except Exception as error:      # OpenCV's own error type: the file is not a network it reads

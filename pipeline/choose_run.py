@@ -52,8 +52,8 @@ def load_planning_run(path: str | Path) -> Run:
 def _appearance_reach(run: Run) -> float:
     """How far from its nearest neighbour a training image of this run can lie (leave one out, max)."""
     if run.appearance_reach is None:            # a run written before appearance.npz kept it
-        from learning.nodes import appearance_reaches
-        run.appearance_reach = appearance_reaches(run.appearance, None)["layout_reach"]
+        from learning.nodes import layout_reach
+        run.appearance_reach = layout_reach(run.appearance)
     return run.appearance_reach
 
 
@@ -88,9 +88,8 @@ def _colour_reach(run: Run) -> tuple[float, float]:
     """How far from its nearest neighbour a training image's colours lie (leave one out): the farthest, and
     the COLOUR_FLOOR_QUANTILE of them (an ordinary picture's distance)."""
     if run.colour_reach is None:                # a run written before appearance.npz kept it
-        from learning.nodes import appearance_reaches
-        reaches = appearance_reaches(run.appearance[:1], run.colours)
-        run.colour_reach = (reaches["colour_reach"], reaches["colour_floor"])
+        from learning.nodes import colour_reaches
+        run.colour_reach = colour_reaches(run.colours)
     return run.colour_reach
 
 

@@ -5,6 +5,8 @@ import time
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 
+from scenes.robots import DEFAULT_ROBOT
+
 
 @dataclass
 class PlanReport:
@@ -32,7 +34,7 @@ class PlanReport:
     observed_nodes: list = field(default_factory=list)
     executed_nodes: list = field(default_factory=list)
     stop_reason: str = ""
-    robot: str = "panda"                 # the arm the trajectories were timed for
+    robot: str = DEFAULT_ROBOT           # the arm the trajectories were timed for
     trajectory_file: str | None = None
     ros2_files: list = field(default_factory=list)      # per action, the ROS 2 goals (inside the plan folder)
     html_file: str | None = None

@@ -40,7 +40,6 @@ class Trajectory:
     gripper: np.ndarray
     events: list = field(default_factory=list)    # (time, "close" | "open")
     segments: list = field(default_factory=list)  # (name, t_start, t_end)
-    robot: str = PANDA.name
 
     @property
     def duration(self) -> float:
@@ -223,5 +222,5 @@ def build_trajectory(pieces, q_start, gripper_start: float = FINGER_OPEN, robot:
             raise ValueError(f"unknown piece {kind!r}")
         segments.append((name, begin * SAMPLE_DT, (count - 1) * SAMPLE_DT))
     return Trajectory(np.arange(count) * SAMPLE_DT, np.concatenate(qs), np.concatenate(vs), np.concatenate(accs),
-                      np.concatenate(gs), events, segments, robot.name)
+                      np.concatenate(gs), events, segments)
 

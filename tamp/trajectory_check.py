@@ -42,12 +42,12 @@ class CheckReport:
     samples: int = 0
     worst: dict = field(default_factory=dict)          # velocity/acceleration/jerk -> per joint, worst ratio to limit
     position_margin_rad: np.ndarray = field(default_factory=lambda: np.full(7, np.inf))   # per joint, nearest approach
+    start_end: dict = field(default_factory=dict)      # largest |v|, |a| stored at a start or an end
+    problems: list = field(default_factory=list)
 
     @property
     def min_position_margin_rad(self) -> float:
         return float(self.position_margin_rad.min())
-    start_end: dict = field(default_factory=dict)      # largest |v|, |a| stored at a start or an end
-    problems: list = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -182,7 +182,7 @@ def check_motions(motions: list[Motion], robot: Robot) -> CheckReport:
         report.position_margin_rad = np.minimum(report.position_margin_rad, margin)
         for j in np.flatnonzero(margin <= LIMIT_EPS):
             report.problems.append(f"{m.label}: joint {j + 1} comes within {LIMIT_EPS} rad of its position limit")
-        for name, values in zip(("velocity", "acceleration", "jerk"), derivatives(m.q)):
+        for name, values in zip(LIMITS, derivatives(m.q)):
             peak = np.abs(values).max(axis=0)
             worst[name] = np.maximum(worst[name], peak / limit[name])
             for j in np.flatnonzero(peak >= limit[name] - LIMIT_EPS):
