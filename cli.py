@@ -28,6 +28,7 @@ STARTED = {     # what a command says when it is still working after STATUS_AFTE
     "train": lambda a: f"train {a.model}: checking the dataset {a.data}, loading torch",
     "evaluate": lambda a: f"evaluate {a.run} on {a.data} ({a.split}): checking the run and the dataset",
     "benchmark": lambda a: f"benchmark {a.task} into {a.out}: checking the settings",
+    "grid": lambda a: f"grid into {a.out}: checking the settings, finding finished runs",
     "execute": lambda a: f"execute {a.actions} on {a.task}: building the world",
     "plan": lambda a: "plan: reading the images and loading the model",
     "demo": lambda a: f"demo {a.task}: rendering a start and a goal, loading the model",
@@ -149,6 +150,24 @@ def cmd_benchmark(args) -> None:
     result = run_benchmark(str(data), str(out), args.task, models, args.augment, args.seed, args.queries,
                            args.workers, args.ray_address, args.epochs, progress=True)
     _emit(args, result, result["markdown"] + f"\ntables: {result['table_md']}, {result['table_csv']}; t-SNE: {result['tsne']}")
+
+
+def cmd_grid(args) -> None:
+    from learning.config import TABLE_ROWS
+    from learning.families import AUGMENTED, FAMILIES
+    from learning.grid import GridSettings, parse_resources, run_grid
+    families = _names(args.families) or list(FAMILIES) + [f + AUGMENTED for f in FAMILIES]
+    models = _names(args.models) or list(TABLE_ROWS)
+    settings = GridSettings(pairs=args.pairs, holdout=args.holdout, epochs=args.epochs, queries=args.queries,
+                            seed=args.seed, cpus_per_job=args.cpus_per_job, gpu=args.gpu,
+                            job_resources=parse_resources(args.job_resources))
+    result = run_grid(args.out, families, models, settings, args.ray_address, args.workers, progress=True)
+    _emit(args, result, result["markdown"] + f"\n{result['jobs_run']} jobs run, {result['jobs_reused']} finished "
+                        f"runs reused; summary: {result['summary_md']}, heat map: {result['summary_png']}")
+
+
+def _names(text: str | None) -> list[str]:
+    return [name.strip() for name in (text or "").split(",") if name.strip()]
 
 
 FAULTS = ("none", "fingers-stay-open", "low-friction", "slip")
@@ -423,6 +442,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="benchmark_out")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_benchmark)
+
+    s = sub.add_parser("grid", help="the paper's whole comparison: every family collected, every model trained "
+                                    "and evaluated, one summary table (on Ray when --ray-address is given)")
+    s.add_argument("--families", help="comma-separated: bm_t,bm_s,bm_st,bs_f,bs_d,sa_0d,sa_5d and each with _aug1 "
+                                      "(default: all fourteen)")
+    s.add_argument("--models", help="comma-separated (default: raw and all seven)")
+    s.add_argument("--pairs", type=int, default=defaults.PAIRS, help="training tuples a family")
+    s.add_argument("--holdout", type=int, default=None, help="holdout tuples (default: the task's, as the paper)")
+    s.add_argument("--epochs", type=int, default=None, help="override every model's epochs (default: each model's)")
+    s.add_argument("--queries", type=int, default=defaults.QUERIES)
+    s.add_argument("--seed", type=_seed, default=0)
+    s.add_argument("--workers", type=int, default=defaults.BENCHMARK_WORKERS, help="local processes without Ray")
+    s.add_argument("--ray-address", help="a Ray cluster (HOST:PORT, ray://HOST:PORT, auto), or 'local' to start "
+                                         "one on this machine; docs/cluster.md")
+    s.add_argument("--cpus-per-job", type=int, default=1, help="CPUs (and torch threads) each training job declares")
+    s.add_argument("--gpu", default="auto", choices=("auto", "off"),
+                   help="auto: a network's job asks Ray for a GPU when the cluster has one")
+    s.add_argument("--job-resources", help="custom Ray resources each training job asks for, NAME=AMOUNT,...")
+    s.add_argument("--out", default="grid_out")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(func=cmd_grid)
 
     s = sub.add_parser("execute", help="lower and simulate given pick-and-place actions from a start state")
     s.add_argument("--task", required=True)

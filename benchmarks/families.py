@@ -1,18 +1,13 @@
-"""The paper's dataset families, as `cli.py collect` flags: one place for every benchmark that names them.
+"""Print a dataset family's `cli.py collect` flags, for the shell scripts (the families: learning/families.py).
 
-    .venv/bin/python benchmarks/families.py FAMILY      # prints that family's collect flags
+    .venv/bin/python benchmarks/families.py FAMILY
 """
 import sys
+from pathlib import Path
 
-FAMILIES = {
-    "bm_t": ["--task", "box_manipulation", "--views", "top"],
-    "bm_s": ["--task", "box_manipulation", "--views", "side"],
-    "bm_st": ["--task", "box_manipulation", "--views", "top,side"],
-    "bs_f": ["--task", "box_stacking", "--views", "front"],
-    "bs_d": ["--task", "box_stacking", "--views", "front,left,right", "--different-views"],
-    "sa_0d": ["--task", "shelf_arrangement", "--views", "front", "--distractors", "0"],
-    "sa_5d": ["--task", "shelf_arrangement", "--views", "front", "--distractors", "5"],
-}
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from learning.families import FAMILIES      # noqa: E402
 
 if __name__ == "__main__":
     if len(sys.argv) != 2 or sys.argv[1] not in FAMILIES:

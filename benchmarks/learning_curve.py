@@ -19,7 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from benchmarks.families import FAMILIES        # noqa: E402
+from learning.families import FAMILIES         # noqa: E402
 
 
 def cli(*args) -> dict:

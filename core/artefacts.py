@@ -21,7 +21,7 @@ from core.files import atomic_write_json
 
 MANIFEST = "manifest.json"
 FORMAT = "visual-tamp"
-KINDS = ("run", "dataset", "plan", "execution", "benchmark")
+KINDS = ("run", "dataset", "plan", "execution", "benchmark", "grid")
 
 
 class BadArtefact(BadInput):

@@ -5,7 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 extras=""
-[ "${1:-}" = "test" ] && extras="[test]"
+[ "${1:-}" = "test" ] && extras="[test,cluster]"     # the grid tests run a local Ray cluster
 python3 -m venv .venv
 .venv/bin/pip install -q -e ".${extras}"
 if [ "${1:-}" = "test" ] && ! command -v chromium >/dev/null 2>&1; then
