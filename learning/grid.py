@@ -83,8 +83,8 @@ def collect_job(family: str, settings: GridSettings) -> bytes:
 def train_job(family: str, model: str, augment: int, dataset: bytes, settings: GridSettings) -> dict:
     """Train and evaluate one model on a packed dataset, in a temporary folder of this node.
 
-    Returns the figures, the run folder packed (`run`), its t-SNE picture (`tsne`) and what Ray assigned
-    the job (`assigned`, empty outside Ray)."""
+    Returns the figures, the run folder packed (`run`), its t-SNE picture (`tsne`), what Ray assigned the
+    job (`assigned`, empty outside Ray) and where it worked (`worker`)."""
     import torch
     torch.set_num_threads(max(1, settings.cpus_per_job))
     from learning.config import TrainConfig
@@ -98,17 +98,22 @@ def train_job(family: str, model: str, augment: int, dataset: bytes, settings: G
         figures = evaluate_run(str(run), str(data), settings.queries, tsne=str(tsne), seed=settings.seed)
         figures = {**figures, "run": f"runs/{family}/{model}", "train_seconds": summary["train_seconds"]}
         return {"figures": figures, "run": pack(run), "tsne": tsne.read_bytes() if tsne.exists() else b"",
-                "assigned": _assigned_resources()}
+                **where_it_ran()}
 
 
-def _assigned_resources() -> dict:
+def where_it_ran() -> dict:
+    """What Ray assigned this job and where it worked (node, temporary folder): for the run's record."""
+    worker = {"tmp": tempfile.gettempdir(), "node": None}
+    assigned = {}
     try:
         import ray
         if ray.is_initialized():
-            return {k: float(v) for k, v in ray.get_runtime_context().get_assigned_resources().items()}
+            context = ray.get_runtime_context()
+            assigned = {k: float(v) for k, v in context.get_assigned_resources().items()}
+            worker["node"] = context.get_node_id()
     except ImportError:
         pass
-    return {}
+    return {"assigned": assigned, "worker": worker}
 
 
 def job_resources(model: str, settings: GridSettings, cluster: dict) -> dict:
@@ -155,10 +160,10 @@ def store_run(out: Path, family: str, model: str, settings: GridSettings, result
         raise
     if result.get("tsne"):
         atomic_write(folder / f"{model}_tsne.png", result["tsne"])
-    figures = {**result["figures"], "assigned": result.get("assigned", {})}
-    record = {"identity": settings.identity(family, model), "figures": figures}
+    record = {"identity": settings.identity(family, model), "figures": result["figures"],
+              "assigned": result.get("assigned", {}), "worker": result.get("worker", {})}
     atomic_write(folder / f"{model}.json", (json.dumps(record, indent=2) + "\n").encode())
-    return figures
+    return result["figures"]
 
 
 def summary_tables(rows: dict[tuple[str, str], dict], families: list[str], models: list[str]) -> tuple[str, str]:

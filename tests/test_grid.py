@@ -1,6 +1,10 @@
 """`cli.py grid`: every family x model in one command; shared-nothing jobs, resources, retries and resume."""
 import json
 import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -90,31 +94,111 @@ def test_a_local_job_that_dies_is_retried(tmp_path):
         jobs.close()
 
 
-def _assigned_and_dies_once(marker: str) -> dict:
-    result = _dies_once(marker)
-    return {"result": result, "assigned": grid._assigned_resources()}
+def _dies_once_on_ray(marker: str) -> dict:
+    return {"result": _dies_once(marker), **grid.where_it_ran()}
 
 
-def test_grid_on_ray_declares_resources_retries_and_matches_local(tmp_path):
-    ray = pytest.importorskip("ray", reason="the cluster extra (pip install '.[cluster]') is installed by setup.sh test")
-    local = run_grid(tmp_path / "local", ["bs_f"], ["pca"], SMALL, workers=1, progress=False)
-    settings = GridSettings(pairs=40, holdout=10, queries=20, seed=3, job_resources={"trainer": 1.0})
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def two_node_cluster(tmp_path):
+    """A head and a worker node on this machine, each with a temporary folder of its own (no shared working
+    folder); only the worker offers the custom resource `trainer`.  Ray 2.61 makes its own auth token."""
+    ray_cli = str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    import shutil
+    import tempfile
+    # short folders: Ray's sockets live under them, and a socket path may not exceed 107 bytes
+    nodes = {name: Path(tempfile.mkdtemp(prefix=f"ray-{name}-", dir="/tmp")) for name in ("head", "worker")}
+    starts = [["--head", f"--port={port}", "--num-cpus=1", "--include-dashboard=false"],
+              [f"--address=127.0.0.1:{port}", "--num-cpus=1", '--resources={"trainer": 1}']]
     try:
-        result = run_grid(tmp_path / "ray", ["bs_f"], ["pca"], settings, ray_address="local", progress=False)
-        assert result["jobs_run"] == 1 and result["cluster"].get("trainer") == 1.0
-        record = json.loads((tmp_path / "ray" / "runs" / "bs_f" / "pca.json").read_text())
-        assert record["figures"]["assigned"] == {"CPU": 1.0, "trainer": 1.0}      # what the job declared
-        assert _figures(tmp_path / "ray", "bs_f", "pca") == _figures(tmp_path / "local", "bs_f", "pca")
-        assert local["jobs_run"] == 1
-        jobs = grid.RayJobs("local")
-        import sys
-        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])    # tests/ is not on the workers' path
-        handle = jobs.submit(_assigned_and_dies_once, (str(tmp_path / "ray-marker"),), {"num_cpus": 1})
-        assert jobs.get(jobs.wait([handle]))["result"] == "second try"        # Ray ran it again
+        for (name, folder), flags in zip(nodes.items(), starts):
+            env = {**os.environ, "TMPDIR": str(folder)}
+            done = subprocess.run([ray_cli, "start", *flags], env=env, capture_output=True, text=True, timeout=120)
+            assert done.returncode == 0, done.stderr[-2000:]
+        yield f"127.0.0.1:{port}", nodes
+    finally:
+        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
+        for folder in nodes.values():
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _table_figures(out: Path) -> dict:
+    """Every table's figures (the training time, which no two runs share, aside)."""
+    import csv
+    tables = {"summary": (out / "summary.csv").read_text()}
+    for path in sorted((out / "tables").glob("*.csv")):
+        tables[path.stem] = [{k: v for k, v in row.items() if k != "train_seconds"}
+                             for row in csv.DictReader(path.read_text().splitlines())]
+    return tables
+
+
+def test_grid_on_a_two_node_cluster_matches_local_resumes_after_a_kill(tmp_path, two_node_cluster, monkeypatch):
+    import ray
+    address, nodes = two_node_cluster
+    families, models = ["bs_f", "bs_f_aug1"], ["pca", "pc-siamese"]
+    settings = GridSettings(pairs=40, holdout=10, queries=20, seed=3, epochs=2, job_resources={"trainer": 1.0})
+    local = tmp_path / "local"
+    run_grid(local, families, models, GridSettings(pairs=40, holdout=10, queries=20, seed=3, epochs=2),
+             workers=2, progress=False)
+
+    submitted = []
+    original = grid.RayJobs.submit
+
+    def recording_submit(self, fn, args, options):
+        submitted.append(args)
+        return original(self, fn, args, options)
+
+    monkeypatch.setattr(grid.RayJobs, "submit", recording_submit)
+    out = tmp_path / "on_ray"
+    try:
+        result = run_grid(out, families, models, settings, ray_address=address, progress=False)
+        assert result["jobs_run"] == 4 and result["cluster"].get("trainer") == 1.0
+        for args in submitted:          # bytes and settings only: nothing under --out or the data folder
+            assert not _paths_in(args), args
+            assert all(str(out) not in str(a) for a in args if isinstance(a, (str, Path)))
+        for family in families:
+            for model in models:
+                record = json.loads((out / "runs" / family / f"{model}.json").read_text())
+                assert record["assigned"] == {"CPU": 1.0, "trainer": 1.0}      # as declared ...
+                assert record["worker"]["tmp"] == str(nodes["worker"])         # ... so only the worker took it
+                artefacts.check_manifest(out / "runs" / family / model, "run", RUN_FILES)
+        assert _table_figures(out) == _table_figures(local)
+
+        sys.path.insert(0, str(Path(__file__).parent))
+        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])     # tests/ is not on the nodes' path
+        jobs = grid.RayJobs(address)
+        handle = jobs.submit(_dies_once_on_ray, (str(tmp_path / "marker"),), {"num_cpus": 1})
+        assert jobs.get(jobs.wait([handle]))["result"] == "second try"      # its process died; Ray ran it again
         with pytest.raises(BadInput, match="no node of the Ray cluster offers"):
             jobs.check_feasible({"num_cpus": 1, "resources": {"tpu_pod": 1}})
     finally:
         ray.shutdown()
+
+    # The driver killed once the first run is back; the rerun finishes the rest and reuses what came back.
+    resumed = tmp_path / "resumed"
+    command = [sys.executable, str(Path(__file__).parents[1] / "cli.py"), "grid", "--families", ",".join(families),
+               "--models", ",".join(models), "--pairs", "40", "--holdout", "10", "--queries", "20", "--seed", "3",
+               "--epochs", "2", "--job-resources", "trainer=1", "--ray-address", address, "--out", str(resumed)]
+    driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while not list(resumed.glob("runs/*/*.json")) and time.monotonic() < deadline and driver.poll() is None:
+        time.sleep(0.05)
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait()
+    kept = len(list(resumed.glob("runs/*/*.json")))
+    assert 1 <= kept < 4
+    again = subprocess.run(command + ["--json"], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    summary = json.loads(again.stdout)
+    assert summary["jobs_reused"] == kept and summary["jobs_run"] == 4 - kept
+    assert _table_figures(resumed) == _table_figures(local)
 
 
 def test_job_resources_and_their_parsing():
