@@ -113,7 +113,7 @@ def cmd_train(args) -> None:
                                               "d_m", "tau", "warmup", "stages", "channels", "base_channels",
                                               "min_cluster_size", "min_samples", "cluster_selection",
                                               "min_edge_support", "radius_scale", "deterministic_actions",
-                                              "record_labels", "jitter")
+                                              "record_labels", "jitter", "occupancy_head")
                 if getattr(args, k) is not None}
     cfg = TrainConfig(model=args.model, epochs=args.epochs, seed=args.seed, augment=args.augment, device=args.device,
                       latent_relu=args.latent_relu, **settings)
@@ -410,6 +410,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--deterministic-actions", type=_on_off, metavar="on|off", help=_training_help("deterministic_actions"))
     g.add_argument("--record-labels", type=_on_off, metavar="on|off", help=_training_help("record_labels"))
     g.add_argument("--jitter", type=_on_off, metavar="on|off", help=_training_help("jitter"))
+    g.add_argument("--occupancy-head", type=_on_off, metavar="on|off", help=_training_help("occupancy_head"))
     g.add_argument("--latent-relu", action="store_true", help="the paper's ReLU on the Siamese latent (off: it collapses NT-Xent)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_train)

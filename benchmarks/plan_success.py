@@ -12,6 +12,7 @@ success).  Refusals: of the in-distribution pairs, and of `--junk` noise /
 blank / other-task images (each must be refused).  Prints Markdown tables.
 
     .venv/bin/python benchmarks/plan_success.py [--tasks ...] [--pairs 400] [--sim-pairs 100] [--junk 30] [--seed 7000]
+        [--without-head]
 """
 from __future__ import annotations
 
@@ -69,7 +70,12 @@ def main() -> int:
     parser.add_argument("--sim-pairs", type=int, default=100)
     parser.add_argument("--junk", type=int, default=30)
     parser.add_argument("--seed", type=int, default=7000, help="7000 on: seeds no setting was chosen on")
+    parser.add_argument("--without-head", action="store_true",
+                        help="read images by the margin alone, as before the occupancy head (the figure beside)")
     args = parser.parse_args()
+    if args.without_head:
+        from core import defaults
+        defaults.MIN_CELL_CONFIDENCE = float("inf")      # the head is never sure: pipeline.plan.settle's old rule
     t0 = time.perf_counter()
     subprocess.run([sys.executable, str(ROOT / "cli.py"), "tasks"], capture_output=True, check=True)
     startup = time.perf_counter() - t0

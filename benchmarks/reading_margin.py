@@ -1,12 +1,16 @@
-"""Choose the reading-margin floor of `plan` on a validation split, under camera effects.
+"""Choose how `plan` settles an image's node on a validation split, under camera effects.
 
 For every image of the split and each camera effect of `benchmarks/camera_effects.py` that applies to a
 square image (JPEG 70, noise 4, exposure 0.8x / 1.2x, shift up to 6 px, roll 2 degrees), the run reads the
 image: its nearest roadmap node, and the margin 1 - d(nearest) / d(second nearest).  For each candidate
 floor it prints the share of images accepted with the wrong node's state (a wrong plan in the making) and
-the share refused.  The true states come from the split's pairs.jsonl and serve the scoring only.
+the share refused.  Where the run has an occupancy head, a second table does the same for `plan`'s own
+rule (`pipeline.plan.settle`: the margin, and the head's cells where it is sure) at each candidate cell
+confidence, the margin floor fixed at `--margin`.  The true states come from the split's pairs.jsonl and
+serve the scoring only.
 
     .venv/bin/python benchmarks/reading_margin.py RUN DATA [--split val] [--floors 0,0.1,0.2,0.3,0.4,0.5]
+        [--confidences 0.5,0.8,0.9] [--margin 0.3]
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from benchmarks.camera_effects import EFFECTS      # noqa: E402
 from learning.dataset import load_images, load_pairs   # noqa: E402
 from learning.metrics import load_states                # noqa: E402
 from learning.run import load_planning_run           # noqa: E402
+from pipeline.plan import read_images                # noqa: E402
 
 
 def jpeg(rgb, rng):
@@ -38,6 +43,8 @@ def main() -> int:
     p.add_argument("--split", default="val")
     p.add_argument("--floors", default="0,0.1,0.2,0.3,0.4,0.5")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--confidences", default="0.5,0.8,0.9")
+    p.add_argument("--margin", type=float, default=0.3)
     args = p.parse_args()
     run = load_planning_run(args.run)
     split = Path(args.data) / args.split
@@ -52,6 +59,8 @@ def main() -> int:
     print(f"{run.task}, {args.split}: {len(images)} images; per effect and floor: wrong-and-accepted % / refused %")
     print("| effect | " + " | ".join(f"floor {f}" for f in floors) + " |")
     print("|---" * (len(floors) + 1) + "|")
+    confidences = [float(x) for x in args.confidences.split(",")]
+    ruled = {c: [] for c in confidences}
     for name, change in effects.items():
         seen = np.stack([change(rgb, rng) if change else rgb for rgb in images])
         z = run.encode(list(seen))
@@ -64,7 +73,37 @@ def main() -> int:
             refused = far | (margins < floor)
             cells.append(f"{100 * np.mean(~refused & ~right):.2f} / {100 * np.mean(refused):.1f}")
         print(f"| {name} | " + " | ".join(cells) + " |", flush=True)
+        if run.occupancy is not None:
+            readings = read_images(run, z, list(seen))
+            for confidence in confidences:
+                ruled[confidence].append((name, _score_rule(readings, believed, states, confidence, args.margin)))
+    if run.occupancy is not None:
+        print(f"\nplan's rule (pipeline.plan.settle), margin floor {args.margin}: wrong-and-accepted % / refused %")
+        print("| effect | " + " | ".join(f"confidence {c}" for c in confidences) + " | ")
+        print("|---" * (len(confidences) + 1) + "|")
+        for k, (name, _) in enumerate(ruled[confidences[0]]):
+            print(f"| {name} | " + " | ".join(f"{ruled[c][k][1][0]:.2f} / {ruled[c][k][1][1]:.2f}" for c in confidences)
+                  + " |")
+        print("| all | " + " | ".join(f"{np.mean([r[1][0] for r in ruled[c]]):.3f} / "
+                                      f"{np.mean([r[1][1] for r in ruled[c]]):.2f}" for c in confidences) + " |")
     return 0
+
+
+def _score_rule(readings: list, believed: list, states: list, confidence: float, margin: float) -> tuple:
+    from core import defaults
+    from pipeline.plan import settle
+    defaults.MIN_CELL_CONFIDENCE, defaults.MIN_READING_MARGIN = confidence, margin
+    wrong = refused = 0
+    for reading, state in zip(readings, states):
+        verdict = settle(reading, believed)
+        node = reading["second_node"] if verdict == "second" else reading["node"]
+        distance = reading["second_distance"] if verdict == "second" else reading["distance"]
+        radius = reading["second_radius"] if verdict == "second" else reading["radius"]
+        if verdict in ("margin", "cells") or distance > radius:
+            refused += 1
+        elif believed[node] != state:
+            wrong += 1
+    return 100 * wrong / len(states), 100 * refused / len(states)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,8 @@ TRAINING = {
                                "deterministic_actions at 10000-20000 tuples but cut most edges at 2500"),
     "deterministic_actions": (True, False, "of a node's edges with the same recorded action keep only the best "
                                            "supported (BM_st, 20000 tuples: c_e 0.97 -> 1.00, % any 81 -> 99.5)"),
+    "occupancy_head": (True, False, "train a per-cell occupancy reader beside the encoder from the action records "
+                                    "(learning/occupancy.py): planning asks it which node an unclear image shows"),
     "radius_scale": (4.0, None, "refusal radius of a node / the 95th percentile of its members' distances to its "
                                 "centre (2.5 refused 0.9-2.3 % of the val queries of BS_f and BM_st at 2500 tuples)"),
 }
@@ -66,6 +68,12 @@ BENCHMARK_WORKERS = 2           # parallel training jobs without Ray
 FRAMING_FIT_RATIO = 0.75        # where a non-square frame read cropped and squashed differ, the crop must fit this much better
                                 # (12 wide renders, seeds 880000: crop/squashed fit ratio at most 0.53; 12 frames stretched
                                 # from squares: 10.8 for the one whose crop read the wrong state, at least 0.41 for the rest)
+OCCUPANCY_IMAGE_PX = 128        # the occupancy head's input side: finer than the encoder's (64 px read 1.6 % of fresh
+                                # BM_st val images wrong, 128 px 0.08 %; val seed 41, 1201 images)
+OCCUPANCY_WIDTH = 16            # its first convolution's channels (doubling to 64)
+OCCUPANCY_EPOCHS = 40
+MIN_CELL_CONFIDENCE = 0.5       # the head settles an image when every cell's p is <= 0.25 or >= 0.75 (chosen on val seed 41,
+                                # 1201 images a task x 7 camera effects: 0 wrong readings; refused 0.30 / 0.45 / 0.11 %)
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
 APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to recognise its task's scenes (all of them at the

@@ -26,7 +26,7 @@ def job(model: str, data: str, out: str, augment: int, seed: int, queries: int, 
     from learning.evaluate import evaluate_run
     from learning.train import train_run
     run = str(Path(out) / "runs" / model)
-    cfg = TrainConfig(model=model, augment=augment, seed=seed, epochs=epochs)
+    cfg = TrainConfig(model=model, augment=augment, seed=seed, epochs=epochs, occupancy_head=False)   # tables only
     summary = train_run(data, cfg, run, force=True, progress=False)
     result = evaluate_run(run, data, queries, tsne=str(Path(out) / "runs" / f"{model}_tsne.png"), seed=seed)
     return {**result, "train_seconds": summary["train_seconds"]}

@@ -44,6 +44,7 @@ class TrainConfig:
     latent_relu: bool = training("latent_relu")
     record_labels: bool = training("record_labels")
     jitter: bool = training("jitter")
+    occupancy_head: bool = training("occupancy_head")
     # the roadmap
     min_cluster_size: int = training("min_cluster_size")
     min_samples: int | None = None     # HDBSCAN min_samples; None: = min_cluster_size (HDBSCAN's default)

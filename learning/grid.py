@@ -93,7 +93,8 @@ def train_job(family: str, model: str, augment: int, dataset: bytes, settings: G
     with tempfile.TemporaryDirectory(prefix=f"grid-{family}-{model}-") as tmp:
         data = unpack(dataset, Path(tmp) / "data")
         run, tsne = Path(tmp) / "run", Path(tmp) / "tsne.png"
-        cfg = TrainConfig(model=model, augment=augment, seed=settings.seed, epochs=settings.epochs)
+        cfg = TrainConfig(model=model, augment=augment, seed=settings.seed, epochs=settings.epochs,
+                          occupancy_head=False)     # the tables read the roadmap alone
         summary = train_run(str(data), cfg, str(run), progress=False)
         figures = evaluate_run(str(run), str(data), settings.queries, tsne=str(tsne), seed=settings.seed)
         figures = {**figures, "run": f"runs/{family}/{model}", "train_seconds": summary["train_seconds"]}
@@ -199,6 +200,17 @@ def heat_map(rows: dict[tuple[str, str], dict], families: list[str], models: lis
     fig.savefig(tmp, dpi=120)
     plt.close(fig)
     os.replace(tmp, path)
+
+
+def table_figures(out: Path) -> dict:
+    """Every table of a grid folder as data, the training times (which no two runs share) left out: two grids
+    gave the same figures when these are equal."""
+    import csv
+    tables = {"summary": (Path(out) / "summary.csv").read_text()}
+    for path in sorted((Path(out) / "tables").glob("*.csv")):
+        tables[path.stem] = [{k: v for k, v in row.items() if k != "train_seconds"}
+                             for row in csv.DictReader(path.read_text().splitlines())]
+    return tables
 
 
 def write_tables(out: Path, rows: dict[tuple[str, str], dict], families: list[str], models: list[str]) -> None:

@@ -192,6 +192,14 @@ class Roadmap:
         k = int(d.argmin())
         return k, float(d[k])
 
+    def nearest_two(self, z: np.ndarray) -> tuple[tuple[int, float], tuple[int, float]]:
+        """The nearest and the second-nearest node with their distances ((-1, inf) where there is none)."""
+        d = distances(np.asarray(z, dtype=np.float64)[None, :], self.centers, self.metric)[0] if self.n_nodes \
+            else np.zeros(0)
+        order = np.argsort(d, kind="stable")
+        ranked = [(int(k), float(d[k])) for k in order[:2]]
+        return tuple(ranked + [(-1, float("inf"))] * (2 - len(ranked)))
+
     def margin(self, z: np.ndarray) -> float:
         """How clearly an encoding reads as its nearest node: 1 - d(nearest) / d(second nearest), in [0, 1].
 
@@ -203,14 +211,21 @@ class Roadmap:
         return float(1.0 - d[0] / max(d[1], 1e-12))
 
     def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = MAX_PATHS,
-             avoid: Mapping | None = None) -> Plan | Refusal | None:
+             avoid: Mapping | None = None, nodes: tuple | None = None) -> Plan | Refusal | None:
         """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable.
 
         `avoid`: (u, v) -> how often that edge failed in execution (see `shortest_paths`).
+        `nodes`: the (start, goal) nodes the images were read as, where not simply the nearest ones (a
+        reading settled by the occupancy head); each image must still lie within its node's radius.
         """
         ends = []
-        for which, z in (("start", z_start), ("goal", z_goal)):
-            node, dist = self.nearest(z)
+        for k, (which, z) in enumerate((("start", z_start), ("goal", z_goal))):
+            if nodes is not None and nodes[k] is not None:
+                node = int(nodes[k])
+                dist = float(distances(np.asarray(z, dtype=np.float64)[None, :], self.centers[node:node + 1],
+                                       self.metric)[0, 0])
+            else:
+                node, dist = self.nearest(z)
             if node < 0 or dist > self.radius[node]:
                 return Refusal(which, dist, float(self.radius[node]) if node >= 0 else 0.0)
             ends.append(node)

@@ -110,7 +110,7 @@ def check_run_output(out: str | Path, force: bool, inputs: tuple = ()) -> None:
 
 
 def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path: str, curves: list[dict],
-              encodings: dict, roadmap, force: bool = False, extra: dict | None = None) -> Path:
+              encodings: dict, roadmap, force: bool = False, extra: dict | None = None, occupancy=None) -> Path:
     """Write every file of a run under a temporary name, then rename it into place whole."""
     from safetensors.numpy import save_file
     from learning.models.encode import ONNX_FILE, export_onnx
@@ -124,6 +124,8 @@ def write_run(out: Path, model, cfg: TrainConfig, dataset_meta: dict, data_path:
         tensors = {k: np.ascontiguousarray(v) for k, v in model_tensors(model).items()}
         save_file(tensors, str(tmp / "weights.safetensors"), metadata={"format": RUN_FORMAT, "model": cfg.model})
         export_onnx(model, cfg.image_size, tmp / ONNX_FILE)
+        if occupancy is not None:
+            occupancy.save(tmp)
         keys = sorted({k for r in curves for k in r})
         (tmp / "curves.csv").write_text(",".join(keys) + "\n" + "\n".join(
             ",".join(f"{r.get(k, '')}" for k in keys) for r in curves) + "\n")
@@ -220,6 +222,7 @@ class Run:
     appearance_reach: float | None = None   # from appearance.npz (an older run's: filled on first use)
     colours: np.ndarray | None = None       # colour signatures of the same images (None: an older run)
     colour_reach: tuple | None = None       # (farthest, floor), as appearance_reach (pipeline.choose_run)
+    occupancy: object | None = None         # the per-cell occupancy reader (learning/occupancy.py); None: an older run
 
     def encode(self, rgbs: list[np.ndarray]) -> np.ndarray:
         """Square uint8 images of any size -> their encodings, resized as the training images were."""
@@ -259,4 +262,18 @@ def load_planning_run(run: str | Path) -> Run:
     colour_reach = (reaches["colour_reach"], reaches["colour_floor"]) if "colour_reach" in reaches else None
     return Run(run, config["task"], model, config, roadmap, nodes, appearance,
                distractors=int(meta.get("distractors", 0) or 0), colours=colours,
-               appearance_reach=reaches.get("layout_reach"), colour_reach=colour_reach)
+               appearance_reach=reaches.get("layout_reach"), colour_reach=colour_reach,
+               occupancy=_occupancy_reader(run, config, signed))
+
+
+def _occupancy_reader(run: Path, config: dict, signed: dict):
+    """The run's exported occupancy head (signed like the weights), or None for a run trained without one."""
+    from learning.occupancy import ONNX_FILE, OnnxOccupancy
+    if ONNX_FILE not in signed:
+        return None
+    try:
+        return OnnxOccupancy(run / ONNX_FILE, int(config["occupancy_head"]["image_size"]))
+    except (KeyError, TypeError, ValueError):
+        raise BadRun(f"run {run}: config.json does not describe its occupancy head") from None
+    except Exception as error:      # OpenCV's own error type: the file is not a network it reads
+        raise BadRun(f"{run / ONNX_FILE} is not a readable ONNX network: {str(error).splitlines()[0]}") from None

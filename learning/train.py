@@ -103,6 +103,18 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     return curves
 
 
+def fit_occupancy_head(pairs, labels: np.ndarray, seed: int, device, progress: bool = True):
+    """The per-cell occupancy reader of a run (learning/occupancy.py), trained on the record labels of its
+    training images; (the head, what config.json says of it)."""
+    from core import defaults
+    from learning.dataset import load_images
+    from learning.occupancy import OccupancyHead
+    t0 = time.perf_counter()
+    images = load_images(pairs, defaults.OCCUPANCY_IMAGE_PX, progress=progress)
+    head = OccupancyHead(labels.shape[1], seed=seed, device=device).fit(images, labels, progress)
+    return head, {**head.settings(), "train_seconds": time.perf_counter() - t0}
+
+
 def _check_memory(n_images: int, size: int) -> None:
     """Refuse, before loading, a training set the memory cannot hold (all images are decoded at once)."""
     import os
@@ -140,7 +152,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     model = make_model(cfg)
     extra = {}
     labels = None
-    if cfg.record_labels or cfg.cluster_selection == "records":
+    if cfg.record_labels or cfg.cluster_selection == "records" or cfg.occupancy_head:
         from learning import record_labels
         from scenes.rules import get_task
         labels = record_labels.cell_labels(pairs.pairs, pairs.actions, len(images),
@@ -149,6 +161,9 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     t0 = time.perf_counter()
     curves = fit(model, images, tuples, cfg, device, progress, cell_labels=labels if cfg.record_labels else None)
     t_train = time.perf_counter() - t0
+    head = None
+    if cfg.occupancy_head and labels is not None:
+        head, extra["occupancy_head"] = fit_occupancy_head(pairs, labels, cfg.seed, device, progress)
     z = encode(model, images, device)
     actions = pairs.actions
     encodings = {"z": z, "images": np.array(pairs.paths), "pairs": pairs.pairs, "actions": actions}
@@ -174,7 +189,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
               f"apart: the encoder or the clustering merged states (plans from this run will be wrong); try "
               f"--cluster-selection records", file=sys.stderr)
     write_run(Path(out), model, cfg, pairs.meta, str(split), curves, encodings, force=force, extra=extra,
-              roadmap=roadmap)
+              roadmap=roadmap, occupancy=head)
     return {"run": str(out), "model": cfg.model, "epochs": cfg.epochs, "train_seconds": t_train,
             "final_loss": curves[-1].get("loss"), "roadmap": extra["roadmap"], **extra["tuples"]}
 

@@ -87,12 +87,12 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
         _note_resizing(run, (start, goal), notes)
         with timings.phase("encode_s"):
             z = run.encode([start.rgb, goal.rgb])
-        readings = _readings(run, z)
+        readings = _readings(run, z, (start, goal))
         try:
             _check_framing(run, z, (start, goal))
-            _check_reading(readings, (start, goal))
+            _settle_readings(run, readings, (start, goal))
             with timings.phase("roadmap_s"):
-                found = _paths(run, z, (start, goal), repairs)
+                found = _paths(run, z, (start, goal), repairs, readings)
         except Refused as refusal:             # the run was chosen: plan.json says why, and how sure each reading was
             _write_refusal(Path(options.out), run, readings, str(refusal), notes, also)
             raise
@@ -184,23 +184,73 @@ def _check_framing(run: Run, z: np.ndarray, observations) -> None:
                           f"of view, or a square image framed as they are")
 
 
-def _readings(run: Run, z: np.ndarray) -> dict:
-    """Each image's nearest node, its distance and radius, and how clearly it reads as that node (margin)."""
-    readings = {}
-    for role, zk in zip(("start", "goal"), z):
-        node, dist = run.roadmap.nearest(zk)
-        readings[role] = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node]),
-                          "margin": run.roadmap.margin(zk)}
+def _readings(run: Run, z: np.ndarray, observations) -> dict:
+    return dict(zip(("start", "goal"), read_images(run, z, [o.rgb for o in observations])))
+
+
+def read_images(run: Run, z: np.ndarray, rgbs: list) -> list[dict]:
+    """Each image's nearest node, its distance and radius, how clearly it reads as that node (margin), and, where
+    the run has an occupancy head, the cells it reads, how sure it is, and the second-nearest node."""
+    from learning.occupancy import read_cells
+    cells, sure = read_cells(run.occupancy, rgbs) if run.occupancy else (None, None)
+    readings = []
+    for k, zk in enumerate(z):
+        (node, dist), (second, second_dist) = run.roadmap.nearest_two(zk)
+        reading = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node]),
+                   "margin": 1.0 - dist / max(second_dist, 1e-12) if second >= 0 else 1.0, "read_by": "roadmap"}
+        if cells is not None:
+            reading |= {"cells": cells[k], "cell_confidence": round(float(sure[k]), 4), "second_node": second,
+                        "second_distance": second_dist,
+                        "second_radius": float(run.roadmap.radius[second]) if second >= 0 else 0.0}
+        readings.append(reading)
     return readings
 
 
-def _check_reading(readings: dict, observations) -> None:
-    """An image about as near two nodes could show either state: refuse rather than guess (a wrong plan is
-    worse than none).  The margin's floor, `core.defaults.MIN_READING_MARGIN`, was chosen on val splits."""
+def settle(reading: dict, believed: list) -> str:
+    """Which node an image shows: "first" (its nearest), "second" (the second-nearest), or a refusal ("margin":
+    about as near two nodes and the cells do not say which; "cells": the cells contradict its node).
+
+    Without an occupancy head only the margin decides (at least MIN_READING_MARGIN).  With one, an image the
+    head reads surely (every cell's p within 0.25 of 0 or 1) is taken as the node whose believed state its cells
+    match, of the nearest two and within that node's radius; a sure head that matches neither refuses.  Chosen
+    on val (core.defaults.MIN_CELL_CONFIDENCE)."""
+    first, margin = reading["node"], reading["margin"]
+    sure = "cells" in reading and reading["cell_confidence"] >= defaults.MIN_CELL_CONFIDENCE
+    second = reading.get("second_node", -1)
+    agrees_first = sure and reading["cells"] == believed[first]
+    agrees_second = sure and second >= 0 and reading["cells"] == believed[second] \
+        and reading["second_distance"] <= reading["second_radius"]
+    if reading["distance"] > reading["radius"]:             # beyond its nearest node: the roadmap refuses it
+        return "second" if agrees_second else "first"
+    if margin >= defaults.MIN_READING_MARGIN:
+        if not sure or agrees_first or believed[first] is None:     # nothing to contradict an undetermined node
+            return "first"
+        return "second" if agrees_second else "cells"
+    if agrees_first:
+        return "first"
+    return "second" if agrees_second else "margin"
+
+
+def _settle_readings(run: Run, readings: dict, observations) -> None:
+    """An image about as near two nodes could show either state, and one whose cells contradict its node
+    cannot be trusted: refuse rather than guess (a wrong plan is worse than none).  Each reading says how it
+    was settled (`read_by`); one settled as its second-nearest node takes that node."""
+    believed = [n["believed_state"] for n in run.nodes]
     for (role, reading), obs in zip(readings.items(), observations):
-        if reading["margin"] < defaults.MIN_READING_MARGIN:
+        verdict = settle(reading, believed)
+        cells = (f"; its cells read {reading['cells']} (confidence {reading['cell_confidence']:.2f})"
+                 if "cells" in reading else "")
+        if verdict == "margin":
             raise Refused(f"{role} image {obs.path} reads almost as well as two states (margin {reading['margin']:.2f} "
-                          f"< {defaults.MIN_READING_MARGIN}): the tool cannot tell which it shows")
+                          f"< {defaults.MIN_READING_MARGIN}){cells}: the tool cannot tell which it shows")
+        if verdict == "cells":
+            raise Refused(f"{role} image {obs.path} reads as node {reading['node']} ({believed[reading['node']]})"
+                          f"{cells}: the two readings disagree, and the tool cannot tell which state it shows")
+        if "cells" in reading:
+            reading["read_by"] = "roadmap and cells" if reading["cells"] == believed[reading["node"]] else "roadmap"
+        if verdict == "second":
+            reading.update(node=reading["second_node"], distance=reading["second_distance"],
+                           radius=reading["second_radius"], read_by="cells (the second-nearest node)")
 
 
 def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, also: tuple) -> None:
@@ -213,10 +263,10 @@ def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, a
     _save_plan_json(out, doc, also)
 
 
-def _paths(run: Run, z: np.ndarray, observations, repairs):
+def _paths(run: Run, z: np.ndarray, observations, repairs, readings: dict):
     """The roadmap's shortest paths between the two images' nodes, avoiding edges that failed before."""
     from learning.roadmap import Refusal
-    found = run.roadmap.plan(z[0], z[1], avoid=repairs)
+    found = run.roadmap.plan(z[0], z[1], avoid=repairs, nodes=(readings["start"]["node"], readings["goal"]["node"]))
     if isinstance(found, Refusal):
         path = observations[0 if found.which == "start" else 1].path
         raise Refused(f"{found.which} image {path} looks like no known state of {run.task}: it is "

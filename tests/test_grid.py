@@ -129,16 +129,6 @@ def two_node_cluster(tmp_path):
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _table_figures(out: Path) -> dict:
-    """Every table's figures (the training time, which no two runs share, aside)."""
-    import csv
-    tables = {"summary": (out / "summary.csv").read_text()}
-    for path in sorted((out / "tables").glob("*.csv")):
-        tables[path.stem] = [{k: v for k, v in row.items() if k != "train_seconds"}
-                             for row in csv.DictReader(path.read_text().splitlines())]
-    return tables
-
-
 def test_grid_on_a_two_node_cluster_matches_local_resumes_after_a_kill(tmp_path, two_node_cluster, monkeypatch):
     import ray
     address, nodes = two_node_cluster
@@ -169,7 +159,7 @@ def test_grid_on_a_two_node_cluster_matches_local_resumes_after_a_kill(tmp_path,
                 assert record["assigned"] == {"CPU": 1.0, "trainer": 1.0}      # as declared ...
                 assert record["worker"]["tmp"] == str(nodes["worker"])         # ... so only the worker took it
                 artefacts.check_manifest(out / "runs" / family / model, "run", RUN_FILES)
-        assert _table_figures(out) == _table_figures(local)
+        assert grid.table_figures(out) == grid.table_figures(local)
 
         sys.path.insert(0, str(Path(__file__).parent))
         ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])     # tests/ is not on the nodes' path
@@ -198,7 +188,7 @@ def test_grid_on_a_two_node_cluster_matches_local_resumes_after_a_kill(tmp_path,
     assert again.returncode == 0, again.stderr[-2000:]
     summary = json.loads(again.stdout)
     assert summary["jobs_reused"] == kept and summary["jobs_run"] == 4 - kept
-    assert _table_figures(resumed) == _table_figures(local)
+    assert grid.table_figures(resumed) == grid.table_figures(local)
 
 
 def test_job_resources_and_their_parsing():

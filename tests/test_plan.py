@@ -270,6 +270,7 @@ def test_an_image_that_reads_as_two_states_is_refused_with_a_plan_json_saying_ho
     """With the margin floor above every reading, the start is refused; plan.json keeps why and each margin."""
     from core import defaults
     monkeypatch.setattr(defaults, "MIN_READING_MARGIN", 1.01)
+    monkeypatch.setattr(defaults, "MIN_CELL_CONFIDENCE", 1.01)       # and the occupancy head is never sure
     out = tmp_path / "p"
     code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
                         "--no-sim", "--out", str(out))
@@ -279,6 +280,46 @@ def test_an_image_that_reads_as_two_states_is_refused_with_a_plan_json_saying_ho
     assert doc["verdict"] == "refused" and doc["actions"] == [] and doc["confidence"]["score"] == 0.0
     assert 0.0 <= doc["confidence"]["observations"]["start"]["margin"] <= 1.0
     assert "two states" in doc["stop_reason"]
+
+
+def test_the_occupancy_head_settles_an_image_the_margin_alone_would_refuse(images, tmp_path, capsys, monkeypatch):
+    from core import defaults
+    monkeypatch.setattr(defaults, "MIN_READING_MARGIN", 1.01)
+    out = tmp_path / "p"
+    code, _, err = _run(capsys, "plan", "--start", str(images / "start.png"), "--goal", str(images / "goal.png"),
+                        "--no-sim", "--out", str(out))
+    assert code == 0, err
+    doc = json.loads((out / "plan.json").read_text())
+    for role, state in (("start", "110100100"), ("goal", "101100100")):
+        seen = doc["confidence"]["observations"][role]
+        assert seen["cells"] == state and seen["read_by"] == "roadmap and cells", seen
+        assert defaults.MIN_CELL_CONFIDENCE <= seen["cell_confidence"] <= 1.0
+    assert doc["actions"] == [{"pick": 1, "place": 2}]
+
+
+def test_settling_a_reading_with_and_without_the_occupancy_head():
+    from pipeline.plan import settle
+    believed = ["110", "011", "101", None]
+    near = {"node": 0, "distance": 0.1, "radius": 1.0, "margin": 0.6}
+    unclear = {**near, "margin": 0.1}
+    assert settle(near, believed) == "first" and settle(unclear, believed) == "margin"     # an older run: no head
+
+    def head(reading, cells, sure=0.9, second=1, second_distance=0.2, second_radius=1.0):
+        return {**reading, "cells": cells, "cell_confidence": sure, "second_node": second,
+                "second_distance": second_distance, "second_radius": second_radius}
+
+    assert settle(head(unclear, "110"), believed) == "first"                 # the cells say which of the two
+    assert settle(head(unclear, "011"), believed) == "second"
+    assert settle(head(unclear, "011", second_distance=1.5), believed) == "margin"    # beyond the second's radius
+    assert settle(head(unclear, "110", sure=0.2), believed) == "margin"      # a head that is not sure decides nothing
+    assert settle(head(near, "110", sure=0.2), believed) == "first"
+    assert settle(head(near, "101"), believed) == "cells"                    # sure, and neither node's state
+    assert settle(head(near, "011"), believed) == "second"
+    assert settle(head(unclear, "110", second=3), believed) == "first"
+    assert settle(head(unclear, "111", second=3), believed) == "margin"      # an undetermined node matches nothing
+    assert settle(head({**near, "node": 3}, "101"), believed) == "first"     # an undetermined node: nothing to contradict
+    far = {**near, "distance": 2.0}
+    assert settle(head(far, "011"), believed) == "second" and settle(head(far, "110"), believed) == "first"
 
 
 def test_the_reading_margin_is_one_on_a_node_and_zero_half_way_between_two():
