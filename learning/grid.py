@@ -86,11 +86,15 @@ def train_job(family: str, model: str, augment: int, dataset: bytes, settings: G
     Returns the figures, the run folder packed (`run`), its t-SNE picture (`tsne`), what Ray assigned the
     job (`assigned`, empty outside Ray) and where it worked (`worker`)."""
     import torch
+    from threadpoolctl import threadpool_limits
     torch.set_num_threads(max(1, settings.cpus_per_job))
     from learning.config import TrainConfig
     from learning.evaluate import evaluate_run
     from learning.train import train_run
-    with tempfile.TemporaryDirectory(prefix=f"grid-{family}-{model}-") as tmp:
+    # As many BLAS threads as declared CPUs, wherever the job runs (Ray sets OMP_NUM_THREADS for its workers,
+    # a local process would take every core): the sums, and so the figures, are the same on both.
+    with threadpool_limits(max(1, settings.cpus_per_job)), \
+            tempfile.TemporaryDirectory(prefix=f"grid-{family}-{model}-") as tmp:
         data = unpack(dataset, Path(tmp) / "data")
         run, tsne = Path(tmp) / "run", Path(tmp) / "tsne.png"
         cfg = TrainConfig(model=model, augment=augment, seed=settings.seed, epochs=settings.epochs,
