@@ -99,6 +99,7 @@ def _score_rule(readings: list, believed: list, states: list, confidence: float,
         node = reading["second_node"] if verdict == "second" else reading["node"]
         distance = reading["second_distance"] if verdict == "second" else reading["distance"]
         radius = reading["second_radius"] if verdict == "second" else reading["radius"]
+        radius *= defaults.CELLS_RADIUS_REACH if verdict == "near" else 1.0
         if verdict in ("margin", "cells") or distance > radius:
             refused += 1
         elif believed[node] != state:

@@ -74,6 +74,9 @@ OCCUPANCY_WIDTH = 16            # its first convolution's channels (doubling to 
 OCCUPANCY_EPOCHS = 40
 MIN_CELL_CONFIDENCE = 0.5       # the head settles an image when every cell's p is <= 0.25 or >= 0.75 (chosen on val seed 41,
                                 # 1201 images a task x 7 camera effects: 0 wrong readings; refused 0.30 / 0.45 / 0.11 %)
+CELLS_RADIUS_REACH = 2.0        # an image beyond its node's radius but within 2x of it is that node when a sure head reads its
+                                # state (val seed 41, 7 effects: 47 of the 51 far readings of BS_d and BM_st, all right,
+                                # at most 1.7x; SA_5d none): beyond that, or without the head's word, it is refused
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
 APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to recognise its task's scenes (all of them at the

@@ -211,12 +211,14 @@ class Roadmap:
         return float(1.0 - d[0] / max(d[1], 1e-12))
 
     def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = MAX_PATHS,
-             avoid: Mapping | None = None, nodes: tuple | None = None) -> Plan | Refusal | None:
+             avoid: Mapping | None = None, nodes: tuple | None = None,
+             reach: tuple = (1.0, 1.0)) -> Plan | Refusal | None:
         """All shortest paths (up to `max_paths`), a Refusal for a far-away image, or None when unreachable.
 
         `avoid`: (u, v) -> how often that edge failed in execution (see `shortest_paths`).
         `nodes`: the (start, goal) nodes the images were read as, where not simply the nearest ones (a
-        reading settled by the occupancy head); each image must still lie within its node's radius.
+        reading settled by the occupancy head); each image must still lie within its node's radius, times
+        its `reach` (more than 1 only where the occupancy head vouches for the node).
         """
         ends = []
         for k, (which, z) in enumerate((("start", z_start), ("goal", z_goal))):
@@ -226,7 +228,7 @@ class Roadmap:
                                        self.metric)[0, 0])
             else:
                 node, dist = self.nearest(z)
-            if node < 0 or dist > self.radius[node]:
+            if node < 0 or dist > self.radius[node] * reach[k]:
                 return Refusal(which, dist, float(self.radius[node]) if node >= 0 else 0.0)
             ends.append(node)
         start, goal = ends

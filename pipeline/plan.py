@@ -207,8 +207,10 @@ def read_images(run: Run, z: np.ndarray, rgbs: list) -> list[dict]:
 
 
 def settle(reading: dict, believed: list) -> str:
-    """Which node an image shows: "first" (its nearest), "second" (the second-nearest), or a refusal ("margin":
-    about as near two nodes and the cells do not say which; "cells": the cells contradict its node).
+    """Which node an image shows: "first" (its nearest), "second" (the second-nearest), "near" (its nearest,
+    lying just beyond that node's radius, within CELLS_RADIUS_REACH of it, where a sure head reads that node's
+    state), or a refusal ("margin": about as near two nodes and the cells do not say which; "cells": the
+    cells contradict its node).
 
     Without an occupancy head only the margin decides (at least MIN_READING_MARGIN).  With one, an image the
     head reads surely (every cell's p within 0.25 of 0 or 1) is taken as the node whose believed state its cells
@@ -220,8 +222,12 @@ def settle(reading: dict, believed: list) -> str:
     agrees_first = sure and reading["cells"] == believed[first]
     agrees_second = sure and second >= 0 and reading["cells"] == believed[second] \
         and reading["second_distance"] <= reading["second_radius"]
-    if reading["distance"] > reading["radius"]:             # beyond its nearest node: the roadmap refuses it
-        return "second" if agrees_second else "first"
+    if reading["distance"] > reading["radius"]:             # beyond its nearest node's radius
+        if agrees_second:
+            return "second"
+        if agrees_first and reading["distance"] <= defaults.CELLS_RADIUS_REACH * reading["radius"]:
+            return "near"                                   # just beyond it, and the cells say it is that node
+        return "first"                                      # the roadmap refuses it (no known state)
     if margin >= defaults.MIN_READING_MARGIN:
         if not sure or agrees_first or believed[first] is None:     # nothing to contradict an undetermined node
             return "first"
@@ -251,6 +257,9 @@ def _settle_readings(run: Run, readings: dict, observations) -> None:
         if verdict == "second":
             reading.update(node=reading["second_node"], distance=reading["second_distance"],
                            radius=reading["second_radius"], read_by="cells (the second-nearest node)")
+        if verdict == "near":
+            reading.update(reach=defaults.CELLS_RADIUS_REACH,
+                           read_by=f"cells (within {defaults.CELLS_RADIUS_REACH:g}x its node's radius)")
 
 
 def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, also: tuple) -> None:
@@ -266,7 +275,8 @@ def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, a
 def _paths(run: Run, z: np.ndarray, observations, repairs, readings: dict):
     """The roadmap's shortest paths between the two images' nodes, avoiding edges that failed before."""
     from learning.roadmap import Refusal
-    found = run.roadmap.plan(z[0], z[1], avoid=repairs, nodes=(readings["start"]["node"], readings["goal"]["node"]))
+    found = run.roadmap.plan(z[0], z[1], avoid=repairs, nodes=(readings["start"]["node"], readings["goal"]["node"]),
+                             reach=(readings["start"].get("reach", 1.0), readings["goal"].get("reach", 1.0)))
     if isinstance(found, Refusal):
         path = observations[0 if found.which == "start" else 1].path
         raise Refused(f"{found.which} image {path} looks like no known state of {run.task}: it is "

@@ -318,8 +318,21 @@ def test_settling_a_reading_with_and_without_the_occupancy_head():
     assert settle(head(unclear, "110", second=3), believed) == "first"
     assert settle(head(unclear, "111", second=3), believed) == "margin"      # an undetermined node matches nothing
     assert settle(head({**near, "node": 3}, "101"), believed) == "first"     # an undetermined node: nothing to contradict
-    far = {**near, "distance": 2.0}
+    far = {**near, "distance": 2.5}
     assert settle(head(far, "011"), believed) == "second" and settle(head(far, "110"), believed) == "first"
+    just_beyond = {**near, "distance": 1.5}          # within CELLS_RADIUS_REACH (2) x its radius
+    assert settle(head(just_beyond, "110"), believed) == "near"
+    assert settle(head(just_beyond, "110", sure=0.2), believed) == "first"      # the roadmap then refuses it
+    assert settle(just_beyond, believed) == "first"
+
+
+def test_a_node_the_cells_vouch_for_reaches_farther():
+    from learning.roadmap import Refusal, Roadmap
+    rm = Roadmap(centers=np.array([[0.0, 0.0], [5.0, 0.0]]), radius=np.ones(2), labels=np.zeros(0))
+    z = np.array([1.5, 0.0])                   # 1.5x beyond node 0's radius
+    assert isinstance(rm.plan(z, z), Refusal)
+    assert rm.plan(z, z, reach=(2.0, 2.0)).paths == [[0]]
+    assert isinstance(rm.plan(z, z, nodes=(1, 1), reach=(2.0, 2.0)), Refusal)     # node 1 is 3.5 away
 
 
 def test_the_reading_margin_is_one_on_a_node_and_zero_half_way_between_two():
