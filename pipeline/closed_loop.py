@@ -55,9 +55,10 @@ def confidence(roadmap, path: list[int], observations: dict, failures: Counter) 
         edges.append({"u": u, "v": v, "support": n, "failures": int(failures.get((u, v), 0)),
                       "score": round(n / (n + SUPPORT_HALF), 4)})
     obs = {k: {"node": o["node"], "distance": round(o["distance"], 5), "radius": round(o["radius"], 5),
-               "score": round(max(0.0, 1.0 - o["distance"] / o["radius"]), 4) if o["radius"] > 0 else 0.0,
+               "score": round(max(0.0, 1.0 - o["distance"] / (o["radius"] * o.get("reach", 1.0))), 4)
+               if o["radius"] > 0 else 0.0,
                **({"margin": round(o["margin"], 4)} if "margin" in o else {}),
-               **{k: o[k] for k in ("read_by", "cells", "cell_confidence") if k in o}}
+               **{k: o[k] for k in ("read_by", "cells", "cell_confidence", "reach") if k in o}}
            for k, o in observations.items()}
     edge_mean = float(np.exp(np.mean([np.log(max(e["score"], 1e-9)) for e in edges]))) if edges else 1.0
     weakest = min((o["score"] for o in obs.values()), default=1.0)
