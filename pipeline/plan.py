@@ -170,18 +170,33 @@ def _check_framing(run: Run, z: np.ndarray, observations) -> None:
     training images' framing when the camera keeps their vertical field of view.  It is also read squashed
     whole, as a frame stretched from a square would be.  Where the two readings show different states, the
     crop stands only if it fits its node clearly better (distance over radius at most FRAMING_FIT_RATIO of the
-    squashed reading's); otherwise the tool cannot tell which framing the camera used, and refuses."""
+    squashed reading's) or the occupancy head backs it; otherwise the tool cannot tell which framing the
+    camera used, and refuses."""
     for zk, obs, role in zip(z, observations, ("start", "goal")):
         if obs.squashed is None:
             continue
         cropped, d_crop = run.roadmap.nearest(zk)
         squashed, d_squash = run.roadmap.nearest(run.encode([obs.squashed])[0])
         fit_crop, fit_squash = d_crop / run.roadmap.radius[cropped], d_squash / run.roadmap.radius[squashed]
-        if cropped != squashed and fit_crop > defaults.FRAMING_FIT_RATIO * fit_squash:
+        if cropped != squashed and fit_crop > defaults.FRAMING_FIT_RATIO * fit_squash \
+                and not _cells_back_the_crop(run, obs, cropped, squashed):
             raise Refused(f"{role} image {obs.path} is not square, and read centre-cropped or squashed whole it "
                           f"shows different states (nodes {cropped} and {squashed}) that fit about as well: the "
                           f"camera's framing is unclear; give a frame with the training images' vertical field "
                           f"of view, or a square image framed as they are")
+
+
+def _cells_back_the_crop(run: Run, obs, cropped: int, squashed: int) -> bool:
+    """The occupancy head reads the crop surely as its node's state, and the squashed frame not as its node's:
+    the crop stands (val seeds 410000, 60 states a task at 640x480 and 1280x720: every wide frame then read
+    right, 356 of 360 before; no stretched frame read wrong, as before)."""
+    from learning.occupancy import read_cells
+    if run.occupancy is None:
+        return False
+    believed = [n["believed_state"] for n in run.nodes]
+    cells, sure = read_cells(run.occupancy, [obs.rgb, obs.squashed])
+    sure = sure >= defaults.MIN_CELL_CONFIDENCE
+    return bool(sure[0] and cells[0] == believed[cropped] and not (sure[1] and cells[1] == believed[squashed]))
 
 
 def _readings(run: Run, z: np.ndarray, observations) -> dict:

@@ -326,6 +326,31 @@ def test_settling_a_reading_with_and_without_the_occupancy_head():
     assert settle(just_beyond, believed) == "first"
 
 
+def test_the_cells_back_a_crop_only_when_the_squashed_frame_does_not_read_its_own_node():
+    from types import SimpleNamespace
+    from pipeline.plan import _cells_back_the_crop
+
+    class Head:                    # reads the crop (first image) and the squashed frame (second) as told
+        image_size = 8
+
+        def __init__(self, p):
+            self.p = np.array(p, float)
+
+        def predict_proba(self, images):
+            return self.p[:len(images)]
+
+    obs = SimpleNamespace(rgb=np.zeros((16, 16, 3), np.uint8), squashed=np.zeros((16, 16, 3), np.uint8))
+    nodes = [{"believed_state": "10"}, {"believed_state": "01"}]
+    run = SimpleNamespace(nodes=nodes, occupancy=Head([[0.9, 0.1], [0.5, 0.5]]))
+    assert _cells_back_the_crop(run, obs, 0, 1)                  # crop read surely as node 0, squashed unsure
+    run.occupancy = Head([[0.9, 0.1], [0.1, 0.9]])
+    assert not _cells_back_the_crop(run, obs, 0, 1)              # both framings read surely as their own node
+    run.occupancy = Head([[0.6, 0.4], [0.5, 0.5]])
+    assert not _cells_back_the_crop(run, obs, 0, 1)              # not sure of the crop
+    run.occupancy = None
+    assert not _cells_back_the_crop(run, obs, 0, 1)              # a run without a head: the fit ratio alone
+
+
 def test_a_node_the_cells_vouch_for_reaches_farther():
     from learning.roadmap import Refusal, Roadmap
     rm = Roadmap(centers=np.array([[0.0, 0.0], [5.0, 0.0]]), radius=np.ones(2), labels=np.zeros(0))
