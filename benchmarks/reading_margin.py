@@ -91,18 +91,15 @@ def main() -> int:
 
 def _score_rule(readings: list, believed: list, states: list, confidence: float, margin: float) -> tuple:
     from core import defaults
-    from pipeline.plan import settle
+    from pipeline.plan import settle, settled
     defaults.MIN_CELL_CONFIDENCE, defaults.MIN_READING_MARGIN = confidence, margin
     wrong = refused = 0
     for reading, state in zip(readings, states):
         verdict = settle(reading, believed)
-        node = reading["second_node"] if verdict == "second" else reading["node"]
-        distance = reading["second_distance"] if verdict == "second" else reading["distance"]
-        radius = reading["second_radius"] if verdict == "second" else reading["radius"]
-        radius *= defaults.CELLS_RADIUS_REACH if verdict == "near" else 1.0
-        if verdict in ("margin", "cells") or distance > radius:
+        read = {**reading, **settled(reading, verdict, believed)} if verdict not in ("margin", "cells") else None
+        if read is None or read["distance"] > read["radius"] * read.get("reach", 1.0):
             refused += 1
-        elif believed[node] != state:
+        elif believed[read["node"]] != state:
             wrong += 1
     return 100 * wrong / len(states), 100 * refused / len(states)
 

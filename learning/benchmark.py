@@ -135,7 +135,7 @@ def _job(arguments: tuple) -> tuple[str, dict]:
     return arguments[0], job(*arguments)
 
 
-def _ignore_ctrl_c() -> None:
+def ignore_ctrl_c() -> None:
     """In a worker: Ctrl-C reaches the whole process group; only the parent answers it."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -173,7 +173,7 @@ def run_benchmark(data: str, out: str, task: str, models: list[str] | None = Non
         if ray_address:
             raise BadInput("a Ray cluster address needs Ray: pip install '.[cluster]'")
         import multiprocessing as mp
-        pool = mp.get_context("spawn").Pool(min(workers, len(args)), _ignore_ctrl_c)
+        pool = mp.get_context("spawn").Pool(min(workers, len(args)), ignore_ctrl_c)
         try:
             for model, result in pool.imap_unordered(_job, args):
                 results[model] = result

@@ -27,7 +27,6 @@ from core.errors import BadInput
 
 GRID_FILES = ("summary.md", "summary.csv", "summary.png")
 JOB_RETRIES = 2                 # a job whose process dies (a node lost, memory) is run again this often
-NETWORK_MODELS = ("ae", "beta-vae", "pc-ae", "pc-vae", "pc-siamese", "ce-siamese")    # those a GPU speeds up
 
 
 @dataclass(frozen=True)
@@ -66,6 +65,21 @@ def unpack(data: bytes, into: Path) -> Path:
     with tarfile.open(fileobj=io.BytesIO(data), mode="r") as tar:
         tar.extractall(into, filter="data")
     return into
+
+
+def unpack_checked(data: bytes, folder: Path, kind: str, required: tuple = ()) -> None:
+    """An archive of an artefact folder unpacked beside `folder` under a temporary name, every file checked
+    against its manifest, then renamed into place whole (nothing half-written is left on failure)."""
+    from core import artefacts
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.partial-", dir=folder.parent))
+    try:
+        unpack(data, tmp)
+        artefacts.check_manifest(tmp, kind, required)       # every file came back, unchanged
+        artefacts.replace_folder(tmp, folder)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 # -- the jobs (they run on a worker: everything they need comes in as values) ------------
@@ -124,8 +138,9 @@ def where_it_ran() -> dict:
 def job_resources(model: str, settings: GridSettings, cluster: dict) -> dict:
     """The Ray options of one training job: its CPUs, a GPU when the cluster has one and the model is a
     network (`gpu` "auto"), and the custom resources the user named."""
+    from learning.config import AUTOENCODERS, SIAMESE
     options = {"num_cpus": settings.cpus_per_job}
-    if settings.gpu == "auto" and model in NETWORK_MODELS and cluster.get("GPU", 0) >= 1:
+    if settings.gpu == "auto" and model in AUTOENCODERS + SIAMESE and cluster.get("GPU", 0) >= 1:
         options["num_gpus"] = 1
     if settings.job_resources:
         options["resources"] = dict(settings.job_resources)
@@ -150,19 +165,10 @@ def finished(out: Path, family: str, model: str, settings: GridSettings) -> dict
 
 def store_run(out: Path, family: str, model: str, settings: GridSettings, result: dict) -> dict:
     """Unpack a job's run into OUT/runs/FAMILY/MODEL whole (checked against its manifest), then its record."""
-    from core import artefacts
     from core.files import atomic_write
     from learning.run import RUN_FILES
     folder = out / "runs" / family
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{model}.partial-", dir=folder))
-    try:
-        unpack(result["run"], tmp)
-        artefacts.check_manifest(tmp, "run", RUN_FILES)     # every file came back, unchanged
-        artefacts.replace_folder(tmp, folder / model)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    unpack_checked(result["run"], folder / model, "run", RUN_FILES)
     if result.get("tsne"):
         atomic_write(folder / f"{model}_tsne.png", result["tsne"])
     record = {"identity": settings.identity(family, model), "figures": result["figures"],
@@ -251,7 +257,8 @@ class LocalJobs:
     def _new_pool(self):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        return ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=_ignore_ctrl_c)
+        from learning.benchmark import ignore_ctrl_c
+        return ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=ignore_ctrl_c)
 
     def cluster(self) -> dict:
         return {"CPU": float(os.cpu_count() or 1)}
@@ -333,12 +340,6 @@ class RayJobs:
         pass                # the cluster stays up (and a private one stops with this process)
 
 
-def _ignore_ctrl_c() -> None:
-    """In a worker: Ctrl-C reaches the whole process group; only the parent answers it."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 # -- the grid ---------------------------------------------------------------------------
 def parse_resources(text: str | None) -> dict:
     """'trainer=1,fast_disk=0.5' -> {'trainer': 1.0, 'fast_disk': 0.5} (custom Ray resources)."""
@@ -409,17 +410,8 @@ def stored_dataset(out: Path, family: str, settings: GridSettings) -> Path | Non
 
 def store_dataset(out: Path, family: str, settings: GridSettings, data: bytes) -> None:
     """The collected dataset on the driver's disk too (the user's to keep; a rerun need not collect it again)."""
-    from core import artefacts
     from core.files import atomic_write
-    (out / "data").mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{family}.partial-", dir=out / "data"))
-    try:
-        unpack(data, tmp)
-        artefacts.check_manifest(tmp, "dataset")
-        artefacts.replace_folder(tmp, out / "data" / family)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    unpack_checked(data, out / "data" / family, "dataset")
     atomic_write(out / "data" / f"{family}.json", json.dumps(_dataset_identity(family, settings)).encode())
 
 
@@ -431,7 +423,7 @@ def _grid_files(out: Path) -> list[str]:
 
 
 def run_grid(out: str | Path, families: list[str], models: list[str], settings: GridSettings,
-             ray_address: str | None = None, workers: int = 2, progress: bool = True, log=None) -> dict:
+             ray_address: str | None = None, workers: int = 2, progress: bool = True) -> dict:
     """Collect every family, train and evaluate every model on each, write the tables; returns a summary."""
     from core import artefacts
     from learning.families import split_name

@@ -109,6 +109,13 @@ class Plan:
     support: list               # per path: action pairs behind each edge
 
 
+def margin_between(nearest: float, second: float) -> float:
+    """1 - d(nearest) / d(second nearest): 1 where there is no second node (its distance infinite)."""
+    if not np.isfinite(second):
+        return 1.0
+    return float(1.0 - nearest / max(second, 1e-12))
+
+
 @dataclass
 class Roadmap:
     centers: np.ndarray                  # (V, d) mean encoding of each node's members
@@ -205,10 +212,8 @@ class Roadmap:
 
         0: half-way between two nodes (the image could show either state); 1: on its node.
         """
-        if self.n_nodes < 2:
-            return 1.0
-        d = np.sort(distances(np.asarray(z, dtype=np.float64)[None, :], self.centers, self.metric)[0])
-        return float(1.0 - d[0] / max(d[1], 1e-12))
+        (_, nearest), (_, second) = self.nearest_two(z)
+        return margin_between(nearest, second)
 
     def plan(self, z_start: np.ndarray, z_goal: np.ndarray, max_paths: int = MAX_PATHS,
              avoid: Mapping | None = None, nodes: tuple | None = None,

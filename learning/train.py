@@ -103,6 +103,13 @@ def fit(model, images: np.ndarray, tuples: np.ndarray, cfg: TrainConfig, device,
     return curves
 
 
+def record_cell_labels(pairs) -> np.ndarray:
+    """Each image's cells as the collection's action records settle them (learning/record_labels.py)."""
+    from learning.record_labels import cell_labels
+    from scenes.rules import get_task
+    return cell_labels(pairs.pairs, pairs.actions, len(pairs.paths), get_task(pairs.meta["task"]).n_cells)
+
+
 def fit_occupancy_head(pairs, labels: np.ndarray, seed: int, device, progress: bool = True):
     """The per-cell occupancy reader of a run (learning/occupancy.py), trained on the record labels of its
     training images; (the head, what config.json says of it)."""
@@ -154,9 +161,7 @@ def train_run(data: str, cfg: TrainConfig, out: str, force: bool = False, progre
     labels = None
     if cfg.record_labels or cfg.cluster_selection == "records" or cfg.occupancy_head:
         from learning import record_labels
-        from scenes.rules import get_task
-        labels = record_labels.cell_labels(pairs.pairs, pairs.actions, len(images),
-                                           get_task(pairs.meta["task"]).n_cells)
+        labels = record_cell_labels(pairs)
         extra["record_labels"] = record_labels.summary(labels)
     t0 = time.perf_counter()
     curves = fit(model, images, tuples, cfg, device, progress, cell_labels=labels if cfg.record_labels else None)

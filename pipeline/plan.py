@@ -89,7 +89,7 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             z = run.encode([start.rgb, goal.rgb])
         readings = _readings(run, z, (start, goal))
         try:
-            _check_framing(run, z, (start, goal))
+            _check_framing(run, z, (start, goal), readings)
             _settle_readings(run, readings, (start, goal))
             with timings.phase("roadmap_s"):
                 found = _paths(run, z, (start, goal), repairs, readings)
@@ -165,38 +165,41 @@ def _note_resizing(run: Run, observations, notes: list) -> None:
             notes.append(f"{role} image {obs.rgb.shape[0]}x{obs.rgb.shape[0]} resized to the model's {size}x{size} input")
 
 
-def _check_framing(run: Run, z: np.ndarray, observations) -> None:
+def _check_framing(run: Run, z: np.ndarray, observations, readings: dict) -> None:
     """A non-square frame is read by the one rule (docs/formats.md): centre-cropped to a square, which is the
     training images' framing when the camera keeps their vertical field of view.  It is also read squashed
     whole, as a frame stretched from a square would be.  Where the two readings show different states, the
     crop stands only if it fits its node clearly better (distance over radius at most FRAMING_FIT_RATIO of the
     squashed reading's) or the occupancy head backs it; otherwise the tool cannot tell which framing the
     camera used, and refuses."""
-    for zk, obs, role in zip(z, observations, ("start", "goal")):
+    for zk, obs, (role, reading) in zip(z, observations, readings.items()):
         if obs.squashed is None:
             continue
         cropped, d_crop = run.roadmap.nearest(zk)
         squashed, d_squash = run.roadmap.nearest(run.encode([obs.squashed])[0])
         fit_crop, fit_squash = d_crop / run.roadmap.radius[cropped], d_squash / run.roadmap.radius[squashed]
         if cropped != squashed and fit_crop > defaults.FRAMING_FIT_RATIO * fit_squash \
-                and not _cells_back_the_crop(run, obs, cropped, squashed):
+                and not _cells_back_the_crop(run, reading, obs.squashed, squashed):
             raise Refused(f"{role} image {obs.path} is not square, and read centre-cropped or squashed whole it "
                           f"shows different states (nodes {cropped} and {squashed}) that fit about as well: the "
                           f"camera's framing is unclear; give a frame with the training images' vertical field "
                           f"of view, or a square image framed as they are")
 
 
-def _cells_back_the_crop(run: Run, obs, cropped: int, squashed: int) -> bool:
-    """The occupancy head reads the crop surely as its node's state, and the squashed frame not as its node's:
-    the crop stands (val seeds 410000, 60 states a task at 640x480 and 1280x720: every wide frame then read
-    right, 356 of 360 before; no stretched frame read wrong, as before)."""
+def _cells_back_the_crop(run: Run, crop: dict, squashed_rgb: np.ndarray, squashed: int) -> bool:
+    """The occupancy head reads the crop (its reading: nearest node and cells) surely as its node's state, and
+    the squashed frame not as its own node's: the crop stands (val seeds 410000, 60 states a task at 640x480
+    and 1280x720: every wide frame then read right, 356 of 360 before; no stretched frame read wrong, as
+    before)."""
     from learning.occupancy import read_cells
     if run.occupancy is None:
         return False
     believed = [n["believed_state"] for n in run.nodes]
-    cells, sure = read_cells(run.occupancy, [obs.rgb, obs.squashed])
-    sure = sure >= defaults.MIN_CELL_CONFIDENCE
-    return bool(sure[0] and cells[0] == believed[cropped] and not (sure[1] and cells[1] == believed[squashed]))
+    cells, sure = read_cells(run.occupancy, [squashed_rgb])
+    crop_sure = crop["cell_confidence"] >= defaults.MIN_CELL_CONFIDENCE
+    squashed_sure = sure[0] >= defaults.MIN_CELL_CONFIDENCE
+    return bool(crop_sure and crop["cells"] == believed[crop["node"]]
+                and not (squashed_sure and cells[0] == believed[squashed]))
 
 
 def _readings(run: Run, z: np.ndarray, observations) -> dict:
@@ -207,12 +210,13 @@ def read_images(run: Run, z: np.ndarray, rgbs: list) -> list[dict]:
     """Each image's nearest node, its distance and radius, how clearly it reads as that node (margin), and, where
     the run has an occupancy head, the cells it reads, how sure it is, and the second-nearest node."""
     from learning.occupancy import read_cells
+    from learning.roadmap import margin_between
     cells, sure = read_cells(run.occupancy, rgbs) if run.occupancy else (None, None)
     readings = []
     for k, zk in enumerate(z):
         (node, dist), (second, second_dist) = run.roadmap.nearest_two(zk)
         reading = {"node": node, "distance": dist, "radius": float(run.roadmap.radius[node]),
-                   "margin": 1.0 - dist / max(second_dist, 1e-12) if second >= 0 else 1.0, "read_by": "roadmap"}
+                   "margin": margin_between(dist, second_dist), "read_by": "roadmap"}
         if cells is not None:
             reading |= {"cells": cells[k], "cell_confidence": round(float(sure[k]), 4), "second_node": second,
                         "second_distance": second_dist,
@@ -267,14 +271,21 @@ def _settle_readings(run: Run, readings: dict, observations) -> None:
         if verdict == "cells":
             raise Refused(f"{role} image {obs.path} reads as node {reading['node']} ({believed[reading['node']]})"
                           f"{cells}: the two readings disagree, and the tool cannot tell which state it shows")
-        if "cells" in reading:
-            reading["read_by"] = "roadmap and cells" if reading["cells"] == believed[reading["node"]] else "roadmap"
-        if verdict == "second":
-            reading.update(node=reading["second_node"], distance=reading["second_distance"],
-                           radius=reading["second_radius"], read_by="cells (the second-nearest node)")
-        if verdict == "near":
-            reading.update(reach=defaults.CELLS_RADIUS_REACH,
-                           read_by=f"cells (within {defaults.CELLS_RADIUS_REACH:g}x its node's radius)")
+        reading.update(settled(reading, verdict, believed))
+
+
+def settled(reading: dict, verdict: str, believed: list) -> dict:
+    """What a reading becomes by `settle`'s verdict (not a refusal): its node, distance and radius where the
+    verdict moves it, the reach of that radius, and how it was read (`read_by`)."""
+    if verdict == "second":
+        return {"node": reading["second_node"], "distance": reading["second_distance"],
+                "radius": reading["second_radius"], "read_by": "cells (the second-nearest node)"}
+    if verdict == "near":
+        return {"reach": defaults.CELLS_RADIUS_REACH,
+                "read_by": f"cells (within {defaults.CELLS_RADIUS_REACH:g}x its node's radius)"}
+    if "cells" in reading and reading["cells"] == believed[reading["node"]]:
+        return {"read_by": "roadmap and cells"}
+    return {"read_by": "roadmap"}
 
 
 def _write_refusal(out: Path, run: Run, readings: dict, why: str, notes: list, also: tuple) -> None:

@@ -17,11 +17,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from learning import record_labels                      # noqa: E402
 from learning.dataset import load_pairs, resolve_split   # noqa: E402
 from learning.run import checked_config, training_split, write_manifest   # noqa: E402
-from learning.train import fit_occupancy_head, pick_device   # noqa: E402
-from scenes.rules import get_task                       # noqa: E402
+from learning.train import fit_occupancy_head, pick_device, record_cell_labels   # noqa: E402
 
 
 def add_head(run: Path, split: Path | None) -> dict:
@@ -33,7 +31,7 @@ def add_head(run: Path, split: Path | None) -> dict:
     recorded = np.load(run / "encodings.npz", allow_pickle=False)["images"]
     if list(recorded) != list(pairs.paths):
         raise SystemExit(f"{split} is not the split {run} was trained on (its images differ)")
-    labels = record_labels.cell_labels(pairs.pairs, pairs.actions, len(pairs.paths), get_task(config["task"]).n_cells)
+    labels = record_cell_labels(pairs)
     seed = int(config["hyperparameters"]["seed"])
     head, info = fit_occupancy_head(pairs, labels, seed, pick_device(config["hyperparameters"]["device"]))
     head.save(run)

@@ -330,25 +330,27 @@ def test_the_cells_back_a_crop_only_when_the_squashed_frame_does_not_read_its_ow
     from types import SimpleNamespace
     from pipeline.plan import _cells_back_the_crop
 
-    class Head:                    # reads the crop (first image) and the squashed frame (second) as told
+    class Head:                    # reads the squashed frame as told
         image_size = 8
 
         def __init__(self, p):
-            self.p = np.array(p, float)
+            self.p = np.array(p, float)         # one row: the squashed frame's cells
 
         def predict_proba(self, images):
             return self.p[:len(images)]
 
-    obs = SimpleNamespace(rgb=np.zeros((16, 16, 3), np.uint8), squashed=np.zeros((16, 16, 3), np.uint8))
+    squashed = np.zeros((16, 16, 3), np.uint8)
     nodes = [{"believed_state": "10"}, {"believed_state": "01"}]
-    run = SimpleNamespace(nodes=nodes, occupancy=Head([[0.9, 0.1], [0.5, 0.5]]))
-    assert _cells_back_the_crop(run, obs, 0, 1)                  # crop read surely as node 0, squashed unsure
-    run.occupancy = Head([[0.9, 0.1], [0.1, 0.9]])
-    assert not _cells_back_the_crop(run, obs, 0, 1)              # both framings read surely as their own node
-    run.occupancy = Head([[0.6, 0.4], [0.5, 0.5]])
-    assert not _cells_back_the_crop(run, obs, 0, 1)              # not sure of the crop
+    crop = {"node": 0, "cells": "10", "cell_confidence": 0.8}     # the crop's reading: sure, node 0's state
+    run = SimpleNamespace(nodes=nodes, occupancy=Head([[0.5, 0.5]]))
+    assert _cells_back_the_crop(run, crop, squashed, 1)                  # the squashed frame unsure
+    run.occupancy = Head([[0.1, 0.9]])
+    assert not _cells_back_the_crop(run, crop, squashed, 1)              # both read surely as their own node
+    run.occupancy = Head([[0.5, 0.5]])
+    assert not _cells_back_the_crop(run, {**crop, "cell_confidence": 0.2}, squashed, 1)    # not sure of the crop
+    assert not _cells_back_the_crop(run, {**crop, "cells": "01"}, squashed, 1)      # the crop's cells are not its node's
     run.occupancy = None
-    assert not _cells_back_the_crop(run, obs, 0, 1)              # a run without a head: the fit ratio alone
+    assert not _cells_back_the_crop(run, crop, squashed, 1)              # a run without a head: the fit ratio alone
 
 
 def test_a_node_the_cells_vouch_for_reaches_farther():
