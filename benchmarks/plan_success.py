@@ -36,11 +36,25 @@ from scenes.observe import Renderer, render_seeded   # noqa: E402
 from scenes.rules import TASKS, get_task, reaches   # noqa: E402
 
 
+def render_rgb(renderer, task, state, seed, rng):
+    """`state` from a random view of the task's hardest variation, as the benchmark's pairs are drawn."""
+    view = get_task(task).views[rng.integers(len(get_task(task).views))]
+    return render_seeded(renderer, state, view, seed, HARDEST[task]["distractors"])[0]
+
+
+def uniform_renders(task: str, n: int, seed: int) -> tuple[list, list]:
+    """n renders of states drawn uniformly (each from a random view), and the states: a val set drawn as the
+    benchmark draws its pairs (a split collected by random actions visits some states far more than others)."""
+    rng = np.random.default_rng(seed)
+    every = get_task(task).states()
+    renderer = Renderer(task)
+    states = [every[k] for k in rng.integers(len(every), size=n)]
+    return [render_rgb(renderer, task, s, seed * 10 + k, rng) for k, s in enumerate(states)], states
+
+
 def render(renderer, task, state, seed, path, rng):
     """A plain PNG of `state` from a random view: no text chunks (the planner gets pixels only)."""
-    view = get_task(task).views[rng.integers(len(get_task(task).views))]
-    rgb, _ = render_seeded(renderer, state, view, seed, HARDEST[task]["distractors"])
-    write_png(path, rgb)
+    write_png(path, render_rgb(renderer, task, state, seed, rng))
     return path
 
 

@@ -6,11 +6,14 @@ image: its nearest roadmap node, and the margin 1 - d(nearest) / d(second neares
 floor it prints the share of images accepted with the wrong node's state (a wrong plan in the making) and
 the share refused.  Where the run has an occupancy head, a second table does the same for `plan`'s own
 rule (`pipeline.plan.settle`: the margin, and the head's cells where it is sure) at each candidate cell
-confidence, the margin floor fixed at `--margin`.  The true states come from the split's pairs.jsonl and
-serve the scoring only.
+confidence and head reach (`--reaches`, core.defaults.CELLS_RADIUS_REACH), the margin floor fixed at `--margin`.  The true states come from the split's pairs.jsonl and
+serve the scoring only.  With `--render N` the images are instead N renders of states drawn uniformly, from
+the task's hardest variation, as `benchmarks/plan_success.py` draws its pairs (seeds from `--seed`; DATA is
+then ignored): a split collected by random actions visits some states far more than others.
 
     .venv/bin/python benchmarks/reading_margin.py RUN DATA [--split val] [--floors 0,0.1,0.2,0.3,0.4,0.5]
-        [--confidences 0.5,0.8,0.9] [--margin 0.3]
+        [--render N --seed S]
+        [--confidences 0.5,0.8,0.9] [--reaches 2] [--margin 0.3]
 """
 from __future__ import annotations
 
@@ -24,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.camera_effects import EFFECTS      # noqa: E402
+from benchmarks.plan_success import uniform_renders   # noqa: E402
 from learning.dataset import load_images, load_pairs   # noqa: E402
 from learning.metrics import load_states                # noqa: E402
 from learning.run import load_planning_run           # noqa: E402
@@ -43,23 +47,21 @@ def main() -> int:
     p.add_argument("--split", default="val")
     p.add_argument("--floors", default="0,0.1,0.2,0.3,0.4,0.5")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--render", type=int, default=0, help="N renders of uniformly drawn states instead of the split")
     p.add_argument("--confidences", default="0.5,0.8,0.9")
+    p.add_argument("--reaches", default="2")
     p.add_argument("--margin", type=float, default=0.3)
     args = p.parse_args()
     run = load_planning_run(args.run)
-    split = Path(args.data) / args.split
-    pairs = load_pairs(split)
-    images = load_images(pairs, 256)
-    truth = load_states(split)
-    states = [truth[q] for q in pairs.paths]
+    images, states = uniform_renders(run.task, args.render, args.seed) if args.render else _split(Path(args.data) / args.split)
     believed = [n["believed_state"] for n in run.nodes]
     effects = {"none": None, "jpeg70": jpeg, **{name: f for name, f in EFFECTS.items() if f is not None}}
     floors = [float(x) for x in args.floors.split(",")]
     rng = np.random.default_rng(args.seed)
-    print(f"{run.task}, {args.split}: {len(images)} images; per effect and floor: wrong-and-accepted % / refused %")
+    print(f"{run.task}, {f'seed {args.seed} renders' if args.render else args.split}: {len(images)} images; per effect and floor: wrong-and-accepted % / refused %")
     print("| effect | " + " | ".join(f"floor {f}" for f in floors) + " |")
     print("|---" * (len(floors) + 1) + "|")
-    confidences = [float(x) for x in args.confidences.split(",")]
+    confidences = [(float(c), float(r)) for c in args.confidences.split(",") for r in args.reaches.split(",")]
     ruled = {c: [] for c in confidences}
     for name, change in effects.items():
         seen = np.stack([change(rgb, rng) if change else rgb for rgb in images])
@@ -79,7 +81,7 @@ def main() -> int:
                 ruled[confidence].append((name, _score_rule(readings, believed, states, confidence, args.margin)))
     if run.occupancy is not None:
         print(f"\nplan's rule (pipeline.plan.settle), margin floor {args.margin}: wrong-and-accepted % / refused %")
-        print("| effect | " + " | ".join(f"confidence {c}" for c in confidences) + " | ")
+        print("| effect | " + " | ".join(f"confidence {c}, reach {r}" for c, r in confidences) + " | ")
         print("|---" * (len(confidences) + 1) + "|")
         for k, (name, _) in enumerate(ruled[confidences[0]]):
             print(f"| {name} | " + " | ".join(f"{ruled[c][k][1][0]:.2f} / {ruled[c][k][1][1]:.2f}" for c in confidences)
@@ -89,10 +91,16 @@ def main() -> int:
     return 0
 
 
-def _score_rule(readings: list, believed: list, states: list, confidence: float, margin: float) -> tuple:
+def _split(split: Path) -> tuple:
+    pairs = load_pairs(split)
+    truth = load_states(split)
+    return load_images(pairs, 256), [truth[q] for q in pairs.paths]
+
+
+def _score_rule(readings: list, believed: list, states: list, confidence: tuple, margin: float) -> tuple:
     from core import defaults
     from pipeline.plan import settle, settled
-    defaults.MIN_CELL_CONFIDENCE, defaults.MIN_READING_MARGIN = confidence, margin
+    (defaults.MIN_CELL_CONFIDENCE, defaults.CELLS_RADIUS_REACH), defaults.MIN_READING_MARGIN = confidence, margin
     wrong = refused = 0
     for reading, state in zip(readings, states):
         verdict = settle(reading, believed)

@@ -74,14 +74,18 @@ OCCUPANCY_WIDTH = 16            # its first convolution's channels (doubling to 
 OCCUPANCY_EPOCHS = 40
 MIN_CELL_CONFIDENCE = 0.5       # the head settles an image when every cell's p is <= 0.25 or >= 0.75 (chosen on val seed 41,
                                 # 1201 images a task x 7 camera effects: 0 wrong readings; refused 0.30 / 0.45 / 0.11 %)
-CELLS_RADIUS_REACH = 2.0        # an image beyond its node's radius but within 2x of it is that node when a sure head reads its
-                                # state (val seed 41, 7 effects: 47 of the 51 far readings of BS_d and BM_st, all right,
-                                # at most 1.7x; SA_5d none): beyond that, or without the head's word, it is refused
+CELLS_RADIUS_REACH = 3.0        # a sure head's cells name the node of their state within 3x its radius, be it the nearest node or
+                                # another (val: seed 4100, 1200 uniformly drawn renders a task x 7 camera effects,
+                                # benchmarks/results/occupancy/reach_*.md; reach 2 / 2.5 / 3 all 0.024 / 0 / 0 % wrong, BM
+                                # refused 0.17 / 0.14 / 0.10 %): beyond that, or without the head's word, the roadmap decides
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
 APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to recognise its task's scenes (all of them at the
                                 # paper's budget: with 1024 of 2251, 2 of 150 fresh BM_st images were taken for box stacking)
 APPEARANCE_MARGIN = 1.15        # a scene is known within 1.15x the farthest training image's nearest neighbour
+COLOUR_MARGIN = 1.3             # colours are known within 1.3x the farthest training image's (val: seed 4100, 3000 uniformly
+                                # drawn box-stacking renders, the farthest at 1.20x, refused at 1.15; hostile recolourings
+                                # still refused as before but 1 point of inverted box-manipulation frames; /tmp probe)
 MAX_PATHS = 100                 # shortest roadmap paths returned per query
 MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
 MAX_REPLANS = 5                 # closed loop: replans before it gives up

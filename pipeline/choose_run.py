@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core import defaults
 from core.defaults import APPEARANCE_MARGIN, BLANK_STD
 from core.errors import Refused
 from learning.run import Run
@@ -109,7 +110,7 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
         return float(((run.colours - colour_signature(rgb)[None, :]) ** 2).sum(1).min())
     own = nearest(obs.rgb)
     reach, floor = _colour_reach(run)
-    if own > reach * APPEARANCE_MARGIN:
+    if own > reach * defaults.COLOUR_MARGIN:
         raise Refused(f"{role} image {obs.path} has colours unlike every training image of {run.task}: the model "
                       f"cannot read it with confidence")
     # Relative to itself: a picture that looks much more like the training images with its red and blue

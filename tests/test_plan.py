@@ -298,32 +298,54 @@ def test_the_occupancy_head_settles_an_image_the_margin_alone_would_refuse(image
 
 
 def test_settling_a_reading_with_and_without_the_occupancy_head():
+    from core import defaults
     from pipeline.plan import settle
     believed = ["110", "011", "101", None]
     near = {"node": 0, "distance": 0.1, "radius": 1.0, "margin": 0.6}
     unclear = {**near, "margin": 0.1}
     assert settle(near, believed) == "first" and settle(unclear, believed) == "margin"     # an older run: no head
 
-    def head(reading, cells, sure=0.9, second=1, second_distance=0.2, second_radius=1.0):
-        return {**reading, "cells": cells, "cell_confidence": sure, "second_node": second,
-                "second_distance": second_distance, "second_radius": second_radius}
+    def head(reading, cells, sure=0.9, match=None, match_distance=0.2, match_radius=1.0):
+        """A reading with the head's cells; `match`: the nearest node of the cells' state (-1: none has it)."""
+        match = believed.index(cells) if match is None and cells in believed else -1 if match is None else match
+        if match == reading["node"]:
+            match_distance, match_radius = reading["distance"], reading["radius"]
+        return {**reading, "cells": cells, "cell_confidence": sure, "cells_node": match,
+                "cells_distance": match_distance if match >= 0 else float("inf"), "cells_radius": match_radius}
 
     assert settle(head(unclear, "110"), believed) == "first"                 # the cells say which of the two
-    assert settle(head(unclear, "011"), believed) == "second"
-    assert settle(head(unclear, "011", second_distance=1.5), believed) == "margin"    # beyond the second's radius
+    assert settle(head(unclear, "011"), believed) == "other"
+    reach = defaults.CELLS_RADIUS_REACH
+    assert settle(head(unclear, "101", match_distance=reach - 0.2), believed) == "other"    # any node of that state
+    assert settle(head(unclear, "011", match_distance=reach + 0.5), believed) == "margin"   # beyond its reach
     assert settle(head(unclear, "110", sure=0.2), believed) == "margin"      # a head that is not sure decides nothing
     assert settle(head(near, "110", sure=0.2), believed) == "first"
-    assert settle(head(near, "101"), believed) == "cells"                    # sure, and neither node's state
-    assert settle(head(near, "011"), believed) == "second"
-    assert settle(head(unclear, "110", second=3), believed) == "first"
-    assert settle(head(unclear, "111", second=3), believed) == "margin"      # an undetermined node matches nothing
+    assert settle(head(near, "111"), believed) == "cells"                    # sure, and no node has that state
+    assert settle(head(near, "011"), believed) == "other"
+    assert settle(head(unclear, "111"), believed) == "margin"                # an undetermined node matches nothing
     assert settle(head({**near, "node": 3}, "101"), believed) == "first"     # an undetermined node: nothing to contradict
-    far = {**near, "distance": 2.5}
-    assert settle(head(far, "011"), believed) == "second" and settle(head(far, "110"), believed) == "first"
-    just_beyond = {**near, "distance": 1.5}          # within CELLS_RADIUS_REACH (2) x its radius
+    assert settle(head({**unclear, "node": 3}, "101"), believed) == "other"  # ... unless the margin leaves it unclear
+    far = {**near, "distance": reach + 0.5}
+    assert settle(head(far, "011"), believed) == "other" and settle(head(far, "110"), believed) == "first"
+    assert settle(head(far, "111"), believed) == "first"                     # the roadmap then refuses it as far
+    just_beyond = {**near, "distance": 1.5}          # within CELLS_RADIUS_REACH x its radius
     assert settle(head(just_beyond, "110"), believed) == "near"
     assert settle(head(just_beyond, "110", sure=0.2), believed) == "first"      # the roadmap then refuses it
     assert settle(just_beyond, believed) == "first"
+
+
+def test_settled_moves_a_reading_to_the_node_its_cells_name():
+    from core import defaults
+    from pipeline.plan import settled
+    believed = ["110", "011"]
+    reading = {"node": 0, "distance": 0.5, "radius": 1.0, "margin": 0.1, "cells": "011", "cell_confidence": 0.9,
+               "cells_node": 1, "cells_distance": 1.5, "cells_radius": 1.0}
+    moved = settled(reading, "other", believed)
+    assert (moved["node"], moved["distance"], moved["radius"]) == (1, 1.5, 1.0)
+    assert moved["reach"] == defaults.CELLS_RADIUS_REACH and moved["read_by"].startswith("cells")
+    assert settled({**reading, "cells": "110"}, "first", believed) == {"read_by": "roadmap and cells"}
+    assert settled(reading, "first", believed) == {"read_by": "roadmap"}
+    assert settled(reading, "near", believed)["reach"] == defaults.CELLS_RADIUS_REACH
 
 
 def test_the_cells_back_a_crop_only_when_the_squashed_frame_does_not_read_its_own_node():
