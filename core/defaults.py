@@ -84,8 +84,9 @@ APPEARANCE_IMAGES = 2500        # training images a run keeps as signatures, to 
                                 # paper's budget: with 1024 of 2251, 2 of 150 fresh BM_st images were taken for box stacking)
 APPEARANCE_MARGIN = 1.15        # a scene is known within 1.15x the farthest training image's nearest neighbour
 COLOUR_MARGIN = 1.3             # colours are known within 1.3x the farthest training image's (val: seed 4100, 3000 uniformly
-                                # drawn box-stacking renders, the farthest at 1.20x, refused at 1.15; hostile recolourings
-                                # still refused as before but 1 point of inverted box-manipulation frames; /tmp probe)
+                                # drawn box-stacking renders, the farthest at 1.20x, refused at 1.15; every hostile recolouring
+                                # refused as at 1.15 but inverted box-manipulation frames, 30.8 -> 29.2 %;
+                                # benchmarks/results/colour_margin_val.md)
 MAX_PATHS = 100                 # shortest roadmap paths returned per query
 MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
 MAX_REPLANS = 5                 # closed loop: replans before it gives up

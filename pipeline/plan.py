@@ -264,7 +264,7 @@ def settle(reading: dict, believed: list) -> str:
 def _settle_readings(run: Run, readings: dict, observations) -> None:
     """An image about as near two nodes could show either state, and one whose cells contradict its node
     cannot be trusted: refuse rather than guess (a wrong plan is worse than none).  Each reading says how it
-    was settled (`read_by`); one settled as its second-nearest node takes that node."""
+    was settled (`read_by`); one settled as another node takes that node."""
     believed = [n["believed_state"] for n in run.nodes]
     for (role, reading), obs in zip(readings.items(), observations):
         verdict = settle(reading, believed)
