@@ -127,11 +127,11 @@ def cmd_train(args) -> None:
 
 def cmd_evaluate(args) -> None:
     from learning.evaluate import evaluate_run
-    r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed, split=args.split)
+    r = evaluate_run(args.run, args.data, args.queries, args.tsne, args.seed, split=args.split, reader=args.reader)
     keys = ("nodes", "edges", "h_c", "c_c", "s_c", "c_e", "pct_all", "pct_any")
     human = "  ".join(f"{k} {r[k]:.3g}" if isinstance(r[k], float) else f"{k} {r[k]}" for k in keys)
     human += f"  (noise {r['noise_share']:.0%}, refused {r['pct_refused']:.1f} %, unreachable {r['pct_unreachable']:.1f} %)"
-    _emit(args, r, f"{r['model']} on {r['task']}: {human}")
+    _emit(args, r, f"{r['model']} on {r['task']} ({r['reader']} reader): {human}")
 
 
 def cmd_benchmark(args) -> None:
@@ -423,6 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--queries", type=int, default=defaults.QUERIES, help=f"random start/goal holdout pairs ({defaults.QUERIES}, as the paper)")
     s.add_argument("--tsne", help="FILE.png: 2-D t-SNE of the training encodings, coloured by true state")
     s.add_argument("--seed", type=_seed, default=0)
+    s.add_argument("--reader", default="roadmap", choices=("roadmap", "head"),
+                   help="a query image's node: its nearest (roadmap, the paper's), or as plan reads it, with the "
+                        "run's occupancy head (head)")
     s.add_argument("--json", action="store_true")
     s.set_defaults(func=cmd_evaluate)
 

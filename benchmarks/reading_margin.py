@@ -31,7 +31,7 @@ from benchmarks.plan_success import uniform_renders   # noqa: E402
 from learning.dataset import load_images, load_pairs   # noqa: E402
 from learning.metrics import load_states                # noqa: E402
 from learning.run import load_planning_run           # noqa: E402
-from pipeline.plan import read_images                # noqa: E402
+from learning.reading import read_images            # noqa: E402
 
 
 def jpeg(rgb, rng):
@@ -99,12 +99,10 @@ def _split(split: Path) -> tuple:
 
 def _score_rule(readings: list, believed: list, states: list, confidence: tuple, margin: float) -> tuple:
     from core import defaults
-    from pipeline.plan import settle, settled
+    from learning.reading import settled_readings
     (defaults.MIN_CELL_CONFIDENCE, defaults.CELLS_RADIUS_REACH), defaults.MIN_READING_MARGIN = confidence, margin
     wrong = refused = 0
-    for reading, state in zip(readings, states):
-        verdict = settle(reading, believed)
-        read = {**reading, **settled(reading, verdict, believed)} if verdict not in ("margin", "cells") else None
+    for read, state in zip(settled_readings(readings, believed), states):
         if read is None or read["distance"] > read["radius"] * read.get("reach", 1.0):
             refused += 1
         elif believed[read["node"]] != state:

@@ -11,13 +11,20 @@ from learning.metrics import (clustering_scores, edge_correctness, load_states, 
 from learning.run import load_run, training_split
 
 
+READERS = ("roadmap", "head")
+
+
 def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = None, seed: int = 0,
-                 split: str = "holdout") -> dict:
-    """The paper's metrics of a run on one split: `data` is the dataset folder (its `split` is taken) or a split."""
+                 split: str = "holdout", reader: str = "roadmap") -> dict:
+    """The paper's metrics of a run on one split: `data` is the dataset folder (its `split` is taken) or a split.
+
+    `reader`: how a query image becomes a node — "roadmap", its nearest node (the paper's); "head", as `plan`
+    reads it (learning.reading.settle: the margin, and the run's occupancy head where it is sure)."""
     from core import checks
     from learning.roadmap import Roadmap
     checks.whole_at_least(queries, 1, "queries", "number of queries")
     checks.whole_at_least(seed, 0, "seed", "seed")
+    checks.one_of(reader, READERS, "reader", "reader")
     if tsne:
         checks.output_file(tsne, (".png",), "tsne", "t-SNE image")
     run_path = Path(run)
@@ -42,11 +49,25 @@ def evaluate_run(run: str, data: str, queries: int = 1000, tsne: str | None = No
     from learning.models.encode import encode
     z_hold = encode(model, load_images(hold, config["hyperparameters"]["image_size"]))
     hold_states_by_path = load_states(hold_dir)
+    ends = _head_ends(run_path, believed, hold, z_hold) if reader == "head" else None
     scores.update(planning_scores(roadmap, truth, z_hold, [hold_states_by_path[p] for p in hold.paths], task,
-                                  queries, seed))
+                                  queries, seed, ends), reader=reader)
     if tsne:
         tsne_plot(enc["z"], train_states, tsne, f"{config['model']} on {task}")
     return {"run": str(run), "model": config["model"], "task": task, **scores}
+
+
+def _head_ends(run_path: Path, believed: list, hold, z_hold: np.ndarray) -> list:
+    """Each holdout image settled as `plan` settles it, by the run's occupancy head."""
+    from core.errors import BadInput
+    from learning.reading import read_images, settled_readings
+    from learning.run import load_planning_run
+    run = load_planning_run(run_path)
+    if run.occupancy is None:
+        raise BadInput(f"run {run_path} has no occupancy head (train it with --occupancy-head on): "
+                       f"--reader head needs one", "reader")
+    images = load_images(hold, 256)
+    return settled_readings(read_images(run, z_hold, list(images)), believed)
 
 
 def _training_states(recorded: Path, beside: Path, enc) -> list[str]:

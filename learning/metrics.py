@@ -70,14 +70,23 @@ def path_correct(path: list[int], truth: list[str | None], start: str, goal: str
 
 
 def planning_scores(roadmap, truth, z_hold: np.ndarray, hold_states: list[str], task: str, queries: int,
-                    seed: int = 0) -> dict:
+                    seed: int = 0, ends: list | None = None) -> dict:
+    """% all / % any of `queries` random holdout pairs.  `ends`: each holdout image's node as a reader settled
+    it (learning.reading.settled_readings: a dict with its node and reach, None where the reader refused it);
+    without it each image is its nearest node, as the paper's roadmap reads it."""
     from learning.roadmap import Refusal
     legal = set(get_task(task).transitions())
     rng = np.random.default_rng(seed)
     n_all = n_any = refused = unreachable = 0
     for _ in range(queries):
         a, b = rng.integers(len(z_hold), size=2)
-        plan = roadmap.plan(z_hold[a], z_hold[b])
+        if ends is None:
+            plan = roadmap.plan(z_hold[a], z_hold[b])
+        elif ends[a] is None or ends[b] is None:
+            plan = Refusal("start" if ends[a] is None else "goal", 0.0, 0.0)
+        else:
+            plan = roadmap.plan(z_hold[a], z_hold[b], nodes=(ends[a]["node"], ends[b]["node"]),
+                                reach=(ends[a].get("reach", 1.0), ends[b].get("reach", 1.0)))
         if isinstance(plan, Refusal):
             refused += 1
             continue

@@ -136,3 +136,45 @@ def test_a_run_trained_elsewhere_evaluates_on_its_dataset_folder(run, tmp_path):
             workers=1, progress=False)
     r = run_cli("evaluate", "--run", moved, "--data", other)
     assert r.returncode == 2 and "training split is not here" in r.stderr
+
+
+def test_planning_scores_read_through_settled_ends():
+    chain = _chain_states(6)
+    rm, z, state_of, _ = _chain_roadmap(chain)
+    truth = node_states(rm.labels, state_of, rm.n_nodes)
+    nearest = [{"node": rm.nearest(zk)[0], "reach": 1.0} for zk in z]
+    plain = planning_scores(rm, truth, z, state_of, "box_manipulation", queries=200)
+    assert planning_scores(rm, truth, z, state_of, "box_manipulation", 200, ends=nearest) == plain
+    refused = [None if k < 10 else e for k, e in enumerate(nearest)]         # the reader refuses node 0's images
+    scores = planning_scores(rm, truth, z, state_of, "box_manipulation", 200, ends=refused)
+    assert 0 < scores["pct_refused"] < 100 and scores["pct_any"] == 100 - scores["pct_refused"]
+    moved = [{"node": 1, "reach": 1.0} if k < 10 else e for k, e in enumerate(nearest)]   # read as node 1: wrong,
+    scores = planning_scores(rm, truth, z, state_of, "box_manipulation", 200, ends=moved)  # and beyond its radius
+    assert scores["pct_refused"] > 0 and scores["pct_any"] < 100
+    far_reach = [{"node": 1, "reach": 1e6} if k < 10 else e for k, e in enumerate(nearest)]
+    scores = planning_scores(rm, truth, z, state_of, "box_manipulation", 200, ends=far_reach)
+    assert scores["pct_refused"] == 0 and scores["pct_any"] < 100         # accepted, and planned from the wrong state
+
+
+def test_evaluate_reads_queries_as_plan_does(run, monkeypatch, tmp_path):
+    from core import defaults
+    from core.errors import BadInput
+    from learning.evaluate import evaluate_run
+    assert (run / "run" / "occupancy.onnx").exists()           # train fits the head by default
+    roadmap = evaluate_run(str(run / "run"), str(run / "bs"), queries=100)
+    monkeypatch.setattr(defaults, "MIN_READING_MARGIN", 0.0)
+    monkeypatch.setattr(defaults, "MIN_CELL_CONFIDENCE", 1.01)      # a head never sure: the nearest node decides
+    same = evaluate_run(str(run / "run"), str(run / "bs"), queries=100, reader="head")
+    assert same["reader"] == "head" and roadmap["reader"] == "roadmap"
+    assert {k: same[k] for k in ("pct_any", "pct_all", "pct_refused")} == \
+        {k: roadmap[k] for k in ("pct_any", "pct_all", "pct_refused")}
+    monkeypatch.setattr(defaults, "MIN_READING_MARGIN", 1.01)       # every image about as near two nodes
+    assert evaluate_run(str(run / "run"), str(run / "bs"), queries=100, reader="head")["pct_refused"] == 100.0
+    headless = tmp_path / "headless"
+    r = run_cli("train", "--data", run / "bs", "--model", "pca", "--image-size", 32, "--occupancy-head", "off",
+                "--out", headless)
+    assert r.returncode == 0, r.stderr
+    with pytest.raises(BadInput, match="no occupancy head"):
+        evaluate_run(str(headless), str(run / "bs"), queries=10, reader="head")
+    r = run_cli("evaluate", "--run", headless, "--data", run / "bs", "--reader", "head")
+    assert r.returncode == 2 and "no occupancy head" in r.stderr and "Traceback" not in r.stderr

@@ -299,7 +299,7 @@ def test_the_occupancy_head_settles_an_image_the_margin_alone_would_refuse(image
 
 def test_settling_a_reading_with_and_without_the_occupancy_head():
     from core import defaults
-    from pipeline.plan import settle
+    from learning.reading import settle
     believed = ["110", "011", "101", None]
     near = {"node": 0, "distance": 0.1, "radius": 1.0, "margin": 0.6}
     unclear = {**near, "margin": 0.1}
@@ -336,7 +336,7 @@ def test_settling_a_reading_with_and_without_the_occupancy_head():
 
 def test_settled_moves_a_reading_to_the_node_its_cells_name():
     from core import defaults
-    from pipeline.plan import settled
+    from learning.reading import settled
     believed = ["110", "011"]
     reading = {"node": 0, "distance": 0.5, "radius": 1.0, "margin": 0.1, "cells": "011", "cell_confidence": 0.9,
                "cells_node": 1, "cells_distance": 1.5, "cells_radius": 1.0}
