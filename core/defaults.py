@@ -76,7 +76,7 @@ MIN_CELL_CONFIDENCE = 0.5       # the head settles an image when every cell's p 
                                 # 1201 images a task x 7 camera effects: 0 wrong readings; refused 0.30 / 0.45 / 0.11 %)
 CELLS_RADIUS_REACH = 3.0        # a sure head's cells name the node of their state within 3x its radius, be it the nearest node or
                                 # another (val: seed 4100, 1200 uniformly drawn renders a task x 7 camera effects,
-                                # benchmarks/results/occupancy/reach_*.md; reach 2 / 2.5 / 3 all 0.024 / 0 / 0 % wrong, BM
+                                # benchmarks/results/occupancy/reach_TASK.md; reach 2 / 2.5 / 3 all 0.024 / 0 / 0 % wrong, BM
                                 # refused 0.17 / 0.14 / 0.10 %): beyond that, or without the head's word, the roadmap decides
 MIN_READING_MARGIN = 0.3        # refuse an image nearer its second node than 1 / (1 - 0.3) x its nearest: it could show either
 BLANK_STD = 4.0                 # grey levels: an image this flat shows no scene (refused)
