@@ -39,6 +39,11 @@ def _cells_node(run: Run, zk: np.ndarray, matches: np.ndarray) -> dict:
     return {"cells_node": k, "cells_distance": float(d[k]), "cells_radius": float(run.roadmap.radius[k])}
 
 
+def sure(reading: dict) -> bool:
+    """The head is sure of the cells it read: every cell's p within 0.25 of 0 or 1 (MIN_CELL_CONFIDENCE)."""
+    return "cells" in reading and reading["cell_confidence"] >= defaults.MIN_CELL_CONFIDENCE
+
+
 def settle(reading: dict, believed: list) -> str:
     """Which node an image shows: "first" (its nearest), "near" (its nearest, lying beyond that node's radius
     but within CELLS_RADIUS_REACH of it, where a sure head reads that node's state), "other" (another node, the
@@ -53,8 +58,7 @@ def settle(reading: dict, believed: list) -> str:
     first, margin = reading["node"], reading["margin"]
     within = reading["distance"] <= reading["radius"]
     clear = margin >= defaults.MIN_READING_MARGIN
-    sure = "cells" in reading and reading["cell_confidence"] >= defaults.MIN_CELL_CONFIDENCE
-    if not sure or (believed[first] is None and within and clear):
+    if not sure(reading) or (believed[first] is None and within and clear):
         return "first" if clear or not within else "margin"     # beyond the radius the roadmap refuses it
     match = reading["cells_node"]
     if match < 0 or reading["cells_distance"] > defaults.CELLS_RADIUS_REACH * reading["cells_radius"]:

@@ -18,7 +18,7 @@ import numpy as np
 
 from core import artefacts, defaults
 from core.errors import BadInput, Refused
-from learning.reading import read_images, settle, settled
+from learning.reading import read_images, settle, settled, sure
 from learning.run import Run
 from pipeline.choose_run import choose_run, default_run, load_planning_run
 from pipeline.observation import Observation, read_observation
@@ -196,11 +196,10 @@ def _cells_back_the_crop(run: Run, crop: dict, squashed_rgb: np.ndarray, squashe
     if run.occupancy is None:
         return False
     believed = [n["believed_state"] for n in run.nodes]
-    cells, sure = read_cells(run.occupancy, [squashed_rgb])
-    crop_sure = crop["cell_confidence"] >= defaults.MIN_CELL_CONFIDENCE
-    squashed_sure = sure[0] >= defaults.MIN_CELL_CONFIDENCE
-    return bool(crop_sure and crop["cells"] == believed[crop["node"]]
-                and not (squashed_sure and cells[0] == believed[squashed]))
+    cells, confidence = read_cells(run.occupancy, [squashed_rgb])
+    squashed_reading = {"cells": cells[0], "cell_confidence": float(confidence[0])}
+    return bool(sure(crop) and crop["cells"] == believed[crop["node"]]
+                and not (sure(squashed_reading) and cells[0] == believed[squashed]))
 
 
 def _readings(run: Run, z: np.ndarray, observations) -> dict:
