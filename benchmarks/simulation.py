@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from scenes.layout import get_layout         # noqa: E402
 from scenes.rules import TASKS, get_task    # noqa: E402
 from tamp.execute import execute            # noqa: E402
 
@@ -36,6 +37,15 @@ def random_episode(task: str, rng, length: int):
     return start, actions
 
 
+def _override_physics(task: str, time_step: float, contact: str | None) -> None:
+    """Candidate physics settings, measured before they go into scenes/layout.py."""
+    import dataclasses
+    from scenes import layout
+    base = layout.LAYOUTS[task]
+    layout.LAYOUTS[task] = dataclasses.replace(base, sim_time_step_s=time_step or base.sim_time_step_s,
+                                               sim_contact_approximation=contact or base.sim_contact_approximation)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", default=",".join(TASKS))
@@ -43,12 +53,16 @@ def main() -> int:
     parser.add_argument("--chain", type=int, default=5)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--robot", default="panda", help="the arm the trajectories are timed for (panda, fr3)")
+    parser.add_argument("--time-step", type=float, default=0.0, help="physics step in s (0: each task's layout's)")
+    parser.add_argument("--contact", choices=("lagged", "similar", "sap"),
+                        help="SAP's contact approximation (default: each task's layout's)")
     args = parser.parse_args()
-    print("| task | transitions simulated | success | real-time factor | placement error median mm | max mm | "
-          "wall s per transition |")
-    print("|---|---|---|---|---|---|---|")
+    print("| task | physics | transitions simulated | success | real-time factor | placement error median mm | "
+          "max mm | wall s per transition |")
+    print("|---|---|---|---|---|---|---|---|")
     for task in args.tasks.split(","):
         rng = np.random.default_rng(args.seed)
+        _override_physics(task, args.time_step, args.contact)
         done = ok = 0
         sim_time = sim_wall = 0.0
         errors, failures = [], []
@@ -74,7 +88,9 @@ def main() -> int:
         bar.close()
         wall = time.perf_counter() - t0
         e = np.array(errors) * 1000
-        print(f"| {task} | {done} | {100 * ok / done:.1f} % | {sim_time / sim_wall:.2f} | "
+        physics = get_layout(task)
+        print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation} | {done} | "
+              f"{100 * ok / done:.1f} % | {sim_time / sim_wall:.2f} | "
               f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)

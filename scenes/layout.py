@@ -51,6 +51,9 @@ class Layout:
     # Physics step (s): 5 ms holds stacks and shelf objects; boxes standing on
     # tiles hold as well at 10 ms, which runs 1.7x faster (benchmarks/simulation.py).
     sim_time_step_s: float = 0.005
+    # SAP's convex approximation of contact (Drake's DiscreteContactApproximation: lagged | similar | sap;
+    # TAMSI cannot run the arm's implicit PD actuators)
+    sim_contact_approximation: str = "lagged"
 
 
 BOX_COLORS = ((0.85, 0.15, 0.12, 1.0), (0.15, 0.6, 0.2, 1.0), (0.15, 0.3, 0.85, 1.0), (0.95, 0.8, 0.1, 1.0))

@@ -285,7 +285,9 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     robot_builder = RobotDiagramBuilder(time_step)
     plant, scene_graph = robot_builder.plant(), robot_builder.scene_graph()
     if simulated:
-        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kLagged)
+        approximation = {"lagged": DiscreteContactApproximation.kLagged, "similar": DiscreteContactApproximation.kSimilar,
+                         "sap": DiscreteContactApproximation.kSap}
+        plant.set_discrete_contact_approximation(approximation[layout.sim_contact_approximation])
         plant.set_contact_model(ContactModel.kHydroelasticWithFallback)
     urdf = panda_urdf_fingers_open() if robot == "planning" else panda_urdf()
     panda = Parser(plant, "panda").AddModels(str(urdf))[0]
