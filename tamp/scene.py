@@ -144,14 +144,23 @@ class PlanningScene:
         return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
 
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
-        """Every segment sampled at `step` rad (max joint displacement), endpoints included."""
-        configs = []
-        for qa, qb in zip(path[:-1], path[1:]):
-            n = max(1, int(np.ceil(np.max(np.abs(np.subtract(qb, qa))) / step)))
-            configs += [np.add(qa, (np.subtract(qb, qa)) * t) for t in np.linspace(0, 1, n + 1)]
-        if not all(self.upright(q) for q in configs[::4]):     # tilt changes slowly: every ~0.02 rad
-            return False
-        return all(self.checker.CheckConfigsCollisionFree(configs)) if configs else True
+        """Every segment sampled at `step` rad, endpoints included: Drake's edge check, which stops at the first
+        collision (its step is the L2 joint distance, never coarser than `step` in any one joint)."""
+        path = [np.asarray(q, float) for q in path]
+        if self._held_up is not None:           # tilt changes slowly: every ~0.02 rad
+            for qa, qb in zip(path[:-1], path[1:]):
+                n = max(1, int(np.ceil(np.max(np.abs(qb - qa)) / (4 * step))))
+                if not all(self.upright(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1)):
+                    return False
+            if len(path) == 1 and not self.upright(path[0]):
+                return False
+        if len(path) == 1:
+            return bool(self.checker.CheckConfigCollisionFree(path[0]))
+        self.checker.set_edge_step_size(step)
+        try:
+            return all(self.checker.CheckEdgeCollisionFree(qa, qb) for qa, qb in zip(path[:-1], path[1:]))
+        finally:
+            self.checker.set_edge_step_size(EDGE_STEP_RAD)
 
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):

@@ -189,3 +189,24 @@ def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
     # Meshcat's empty page is grey; the table top is brown and the boxes are saturated colours.
     warm = (rgb[..., 0] - rgb[..., 2] > 40).mean()
     assert warm > 0.02, f"only {warm:.3%} of the screenshot shows the table or objects"
+
+
+def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds():
+    """path_free_dense stops at the first collision (Drake's edge check); it must agree with checking every
+    config at the same step, in both directions and with an end in collision."""
+    task = "shelf_arrangement"
+    scene = planning_scene(task)
+    scene.set_objects(poses_for_state(task, "11110000"))
+    rng = np.random.default_rng(3)
+    verdicts = set()
+    for _ in range(150):
+        qa = rng.uniform(scene.lower, scene.upper)
+        qb = np.clip(qa + rng.normal(0, 0.3, 7), scene.lower, scene.upper)
+        n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.005))
+        every = all(scene.checker.CheckConfigCollisionFree(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1))
+        assert scene.path_free_dense([qa, qb]) == every == scene.path_free_dense([qb, qa])
+        verdicts.add(every)
+        if not scene.checker.CheckConfigCollisionFree(qb):
+            assert not scene.path_free_dense([qa, qb]) and not scene.path_free_dense([qb])
+    assert verdicts == {True, False}        # both kinds of segment were met
+    scene.set_objects(poses_for_state(task, CASES[task][0]))
