@@ -69,6 +69,7 @@ class PlanningScene:
     """
 
     def __init__(self, task: str, robot: Robot = PANDA):
+        from pydrake.common import Parallelism
         from pydrake.planning import SceneGraphCollisionChecker
         from scenes.world import build_world
         self.task = task
@@ -78,7 +79,9 @@ class PlanningScene:
         self.plant = self.world.plant
         self.checker = SceneGraphCollisionChecker(
             model=self.world.diagram, robot_model_instances=[self.world.panda],
-            edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0)
+            edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0,
+            # One context: every check here runs on one thread, and each added shape is copied into every context.
+            implicit_context_parallelism=Parallelism(False))
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
         for finger in ("panda_leftfinger", "panda_rightfinger"):
             self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(
