@@ -6,7 +6,10 @@ Prints a Markdown table; cuRobo's GPU planner reports a 0.031 s median, and
 we print our ratio to it.
 
     .venv/bin/python benchmarks/motion_planning.py [--tasks box_manipulation,...] [--limit N] [--csv FILE]
-        [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0]
+        [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0] [--baseline /path/to/old-checkout]
+
+`--baseline DIR` then runs DIR's own copy of this script (a checkout of the code before, with its .venv) on
+the same transitions and poses in a fresh process, and prints its figures beside these with their ratio.
 """
 from __future__ import annotations
 
@@ -52,6 +55,7 @@ def main() -> int:
                              "leaves them (placement error median 2-3 mm, max ~10 mm)")
     parser.add_argument("--yaw-noise-deg", type=float, default=0.0, help="and turned by up to this")
     parser.add_argument("--seed", type=int, default=0, help="of the pose noise")
+    parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     rows, summary = [], []
@@ -91,7 +95,43 @@ def main() -> int:
             writer = csv.DictWriter(f, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
+    if args.baseline:
+        _beside_baseline(Path(args.baseline).resolve(), rows, sys.argv[1:])
     return 0
+
+
+def _figures(rows: list, task: str) -> tuple:
+    t = np.array([float(r["planning_s"]) for r in rows if r["task"] == task])
+    ok = np.mean([str(r["ok"]) == "True" for r in rows if r["task"] == task])
+    return float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), 100 * float(ok)
+
+
+def _beside_baseline(baseline: Path, rows: list, argv: list) -> None:
+    """Run the baseline checkout's copy of this script with the same flags; print both, with ratios."""
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        flags, skip = [], False
+        for a in argv:              # the same transitions and noise; our --csv and --baseline stay ours
+            if skip:
+                skip = False
+            elif a in ("--csv", "--baseline"):
+                skip = True
+            elif not a.startswith(("--csv=", "--baseline=")):
+                flags.append(a)
+        out = Path(tmp) / "before.csv"
+        subprocess.run([str(baseline / ".venv/bin/python"), str(baseline / "benchmarks/motion_planning.py"), *flags,
+                        "--csv", str(out)], cwd=baseline, check=True, stdout=subprocess.DEVNULL)
+        with open(out, newline="") as f:
+            before = list(csv.DictReader(f))
+    print(f"\nBeside {baseline} (its own code, the same transitions and poses, run after these in a fresh process):\n")
+    print("| task | median s now | before | ratio | p95 s now | before | ratio | max s now | before | ratio | "
+          "success now / before |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for task in dict.fromkeys(r["task"] for r in rows):
+        now, old = _figures(rows, task), _figures(before, task)
+        cells = [f"{now[k]:.3f} | {old[k]:.3f} | {now[k] / old[k]:.2f}" for k in range(3)]
+        print(f"| {task} | " + " | ".join(cells) + f" | {now[3]:.1f} / {old[3]:.1f} % |")
 
 
 if __name__ == "__main__":
