@@ -87,6 +87,10 @@ COLOUR_MARGIN = 1.3             # colours are known within 1.3x the farthest tra
                                 # drawn box-stacking renders, the farthest at 1.20x, refused at 1.15; every hostile recolouring
                                 # refused as at 1.15 but inverted box-manipulation frames, 30.8 -> 29.2 %;
                                 # benchmarks/results/colour_margin_val.md)
+TASK_TIE = 1.5                  # tasks whose layouts lie within 1.5x of the nearest (each within its spread) are told apart by
+                                # colour (val: seed 4100, 1200 uniformly drawn renders a task x 9 camera effects,
+                                # benchmarks/results/task_recognition_val.md)
+TASK_COLOUR_RATIO = 1.2         # ... the nearer colours must be 1.2x nearer, else the image is refused
 MAX_PATHS = 100                 # shortest roadmap paths returned per query
 MAX_PATHS_TRIED = 5             # of those, tried in the simulation one after another (fault-free open loop)
 MAX_REPLANS = 5                 # closed loop: replans before it gives up

@@ -63,23 +63,44 @@ def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
 
     Refuses a flat (blank) image or one farther from every task's images than
     their own spread (noise, another world); `role` ("start"/"goal") names it.
+    A box-manipulation side view can lie about as near the box-stacking images
+    as its own: when two tasks' layouts lie within core.defaults.TASK_TIE of
+    each other, both within their spread, the colours decide (the tasks' objects
+    differ in hue), and where they do not plainly, the image is refused.
     """
     import cv2
-    from learning.nodes import signature, signature_distances
     grey = cv2.cvtColor(np.ascontiguousarray(obs.rgb), cv2.COLOR_RGB2GRAY)
     if float(grey.std()) < BLANK_STD:
         raise Refused(f"{role} image {obs.path} is blank (uniform): it shows no scene")
-    sig = signature(obs.rgb)
-    best, best_d, best_ratio = None, float("inf"), float("inf")
-    for run in runs:
-        d = float(signature_distances(run.appearance, sig[None, :]).min())
-        if d < best_d:      # the nearest training image decides the task; its own spread decides "known"
-            best, best_d = run.task, d
-            best_ratio = d / (_appearance_reach(run) * APPEARANCE_MARGIN)
-    if best is None or best_ratio > 1.0:
-        raise Refused(f"{role} image {obs.path} looks like none of the scenes the models know "
+    return decide_task(task_evidence(obs, runs), runs, f"{role} image {obs.path}")
+
+
+def task_evidence(obs: Observation, runs: list[Run]) -> dict:
+    """Per run: the nearest training image's layout distance, whether that lies within the run's spread, and
+    the nearest colour distance as a share of the run's colour reach (None for a run without colours)."""
+    from learning.nodes import colour_signature, signature, signature_distances
+    sig, colours = signature(obs.rgb)[None, :], colour_signature(obs.rgb)[None, :]
+    layout = np.array([float(signature_distances(run.appearance, sig).min()) for run in runs])
+    return {"layout": layout,
+            "known": layout <= np.array([_appearance_reach(run) for run in runs]) * APPEARANCE_MARGIN,
+            "colour": [None if run.colours is None else
+                       float(((run.colours - colours) ** 2).sum(1).min()) / _colour_reach(run)[0] for run in runs]}
+
+
+def decide_task(evidence: dict, runs: list[Run], what: str) -> str:
+    """recognise_task's rule on `task_evidence`; `what` names the image in a refusal."""
+    layout, colour = evidence["layout"], evidence["colour"]
+    tied = np.flatnonzero(evidence["known"] & (layout <= defaults.TASK_TIE * layout.min()))
+    if len(tied) == 0:
+        raise Refused(f"{what} looks like none of the scenes the models know "
                       f"(no training image of any task is as far from it)")
-    return best
+    if len(tied) == 1 or any(colour[k] is None for k in tied):      # runs written before colour signatures
+        return runs[tied[np.argmin(layout[tied])]].task
+    order = sorted(tied, key=lambda k: colour[k])
+    if colour[order[1]] < defaults.TASK_COLOUR_RATIO * max(colour[order[0]], 1e-9):
+        raise Refused(f"{what} could show {runs[order[0]].task} or {runs[order[1]].task}: neither their "
+                      f"layouts nor their colours tell them apart")
+    return runs[order[0]].task
 
 
 GREY_CHROMA = 3     # grey levels: an image whose pixels almost all have R, G and B this close is greyscale

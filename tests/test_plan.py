@@ -179,6 +179,36 @@ def test_start_and_goal_of_different_tasks_are_refused(images, tmp_path, capsys)
     assert code == 2 and "different tasks" in err and "shelf_arrangement" in err, err
 
 
+def test_two_tasks_whose_layouts_tie_are_told_apart_by_colour_or_refused():
+    from types import SimpleNamespace
+    from core.errors import Refused
+    from learning.nodes import colour_signature, signature
+    from pipeline.choose_run import recognise_task
+    from pipeline.observation import Observation
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 256, (64, 64, 3), dtype=np.uint8)
+    rgb[16:40, 8:30] = (200, 30, 30)
+    sig, colours = signature(rgb), colour_signature(rgb)
+    obs = Observation("image", rgb)
+    noise = rng.normal(0, 0.1, sig.shape).astype(np.float32)
+
+    def run(task, layout_noise, colour_offset):
+        return SimpleNamespace(task=task, appearance=(sig + layout_noise)[None, :], appearance_reach=1.0,
+                               colours=(colours + colour_offset)[None, :], colour_reach=(1.0, 0.5))
+    near, nearer = noise, noise * 0.95         # layouts within 1.1x of each other: a tie
+    assert recognise_task(obs, [run("a", near, 0.0), run("b", nearer, 0.3)], "start") == "a"
+    assert recognise_task(obs, [run("a", near, 0.3), run("b", nearer, 0.0)], "start") == "b"
+    with pytest.raises(Refused, match="could show"):         # neither layout nor colours tell them apart
+        recognise_task(obs, [run("a", near, 0.1), run("b", nearer, 0.1)], "start")
+    # Beyond the tie, the layout decides whatever the colours say ...
+    assert recognise_task(obs, [run("a", noise * 3, 0.0), run("b", noise, 0.3)], "start") == "b"
+    # ... and a task whose layout lies beyond its own spread is no candidate.
+    far = SimpleNamespace(**{**vars(run("a", near, 0.0)), "appearance_reach": 1e-4})
+    assert recognise_task(obs, [far, run("b", nearer, 0.3)], "start") == "b"
+    with pytest.raises(Refused, match="none of the scenes"):
+        recognise_task(obs, [far], "start")
+
+
 def test_every_shipped_default_is_small_and_complete():
     total = 0
     for task in ("box_manipulation", "box_stacking", "shelf_arrangement"):
