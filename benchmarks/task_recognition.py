@@ -8,6 +8,7 @@ candidate core.defaults.TASK_TIE in `--ties` and TASK_COLOUR_RATIO in `--ratios`
 wrong.  Choose on val seeds; report on fresh ones.
 
     .venv/bin/python benchmarks/task_recognition.py [--render 1200] [--seed 4100] [--ties 1,1.25,1.5,2] [--ratios 1,1.2]
+        [--tasks box_manipulation]
 """
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ from scenes.rules import get_task                                # noqa: E402
 
 
 def observations(task: str, n: int, seed: int, tmp: Path):
-    """(effect, image as `plan` reads it) for n renders, one at a time (a 1280x720 frame is large)."""
+    """(effect, which render, image as `plan` reads it) for n renders, one at a time (a 1280x720 frame is
+    large)."""
     rng = np.random.default_rng(seed)
     rules, renderer = get_task(task), Renderer(task)
     for k in tqdm(range(n), desc=f"{task} renders x {len(EFFECTS)} effects", unit="state", file=sys.stderr):
@@ -46,7 +48,7 @@ def observations(task: str, n: int, seed: int, tmp: Path):
                 rgb = render_seeded(renderer, state, view, shot, HARDEST[task]["distractors"], h, w)[0]
             else:
                 rgb = base if change is None else change(base, rng)
-            yield effect, read_observation(write(tmp / f"{effect}", rgb, effect), "start")
+            yield effect, f"{k} {state} {view}", read_observation(write(tmp / f"{effect}", rgb, effect), "start")
 
 
 def main() -> int:
@@ -55,6 +57,7 @@ def main() -> int:
     p.add_argument("--seed", type=int, default=4100, help="4100: val; 20000 on: fresh")
     p.add_argument("--ties", default=str(defaults.TASK_TIE))
     p.add_argument("--ratios", default=str(defaults.TASK_COLOUR_RATIO))
+    p.add_argument("--tasks", help="only these tasks' renders (every shipped run still competes)")
     args = p.parse_args()
     runs = [load_planning_run(f) for f in shipped_defaults()]
     cases = [(float(t), float(r)) for t in args.ties.split(",") for r in args.ratios.split(",")]
@@ -63,16 +66,24 @@ def main() -> int:
     print("|---|---|" + "---|" * len(cases))
     totals = np.zeros((len(cases), 3), int)
     with tempfile.TemporaryDirectory() as tmp:
-        for run in runs:
+        for run in [r for r in runs if not args.tasks or r.task in args.tasks.split(",")]:
             counts = {effect: np.zeros((len(cases), 3), int) for effect in EFFECTS}
-            for effect, obs in observations(run.task, args.render, args.seed, Path(tmp)):
+            for effect, which, obs in observations(run.task, args.render, args.seed, Path(tmp)):
                 evidence = task_evidence(obs, runs)          # once: the rule is cheap, the distances are not
                 for c, case in enumerate(cases):
                     defaults.TASK_TIE, defaults.TASK_COLOUR_RATIO = case
                     try:
-                        counts[effect][c, 0 if decide_task(evidence, runs, "image") == run.task else 2] += 1
-                    except Refused:
+                        seen = decide_task(evidence, runs, "image")
+                        counts[effect][c, 0 if seen == run.task else 2] += 1
+                        verdict = None if seen == run.task else f"read as {seen}"
+                    except Refused as refusal:
                         counts[effect][c, 1] += 1
+                        verdict = f"refused: {str(refusal)[6:80]}"
+                    if verdict and c == 0:       # the first case's failures, with the evidence (to stderr)
+                        print(f"  {run.task} {effect} image {which}: {verdict}; layout / nearest "
+                              f"{np.round(evidence['layout'] / evidence['layout'].min(), 2)}, within spread "
+                              f"{evidence['known'].astype(int)}, colour {[c if c is None else round(c, 2) for c in evidence['colour']]}",
+                              file=sys.stderr)
             for effect, count in counts.items():
                 totals += count
                 print(f"| {run.task} | {effect} | " + " | ".join(" / ".join(map(str, row)) for row in count) + " |",
