@@ -65,8 +65,9 @@ def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
     their own spread (noise, another world); `role` ("start"/"goal") names it.
     A box-manipulation side view can lie about as near the box-stacking images
     as its own: when two tasks' layouts lie within core.defaults.TASK_TIE of
-    each other, both within their spread, the colours decide (the tasks' objects
-    differ in hue), and where they do not plainly, the image is refused.
+    each other, both within their spread, the colours decide (the boxes are the
+    same colours, the rest of the two scenes is not), and where they do not
+    plainly, the image is refused.
     """
     import cv2
     grey = cv2.cvtColor(np.ascontiguousarray(obs.rgb), cv2.COLOR_RGB2GRAY)
