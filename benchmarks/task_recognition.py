@@ -73,17 +73,17 @@ def main() -> int:
                 for c, case in enumerate(cases):
                     defaults.TASK_TIE, defaults.TASK_COLOUR_RATIO = case
                     try:
-                        seen = decide_task(evidence, runs, "image")
+                        seen = decide_task(evidence, runs, "the image")
                         counts[effect][c, 0 if seen == run.task else 2] += 1
                         verdict = None if seen == run.task else f"read as {seen}"
                     except Refused as refusal:
                         counts[effect][c, 1] += 1
-                        verdict = f"refused: {str(refusal)[6:80]}"
+                        verdict = f"refused: {refusal}"[:90]
                     if verdict and c == 0:       # the first case's failures, with the evidence (to stderr)
+                        colour = [x if x is None else round(x, 2) for x in evidence["colour"]]
                         print(f"  {run.task} {effect} image {which}: {verdict}; layout / nearest "
                               f"{np.round(evidence['layout'] / evidence['layout'].min(), 2)}, within spread "
-                              f"{evidence['known'].astype(int)}, colour {[c if c is None else round(c, 2) for c in evidence['colour']]}",
-                              file=sys.stderr)
+                              f"{evidence['known'].astype(int)}, colour {colour}", file=sys.stderr)
             for effect, count in counts.items():
                 totals += count
                 print(f"| {run.task} | {effect} | " + " | ".join(" / ".join(map(str, row)) for row in count) + " |",

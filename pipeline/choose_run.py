@@ -79,13 +79,13 @@ def recognise_task(obs: Observation, runs: list[Run], role: str) -> str:
 def task_evidence(obs: Observation, runs: list[Run]) -> dict:
     """Per run: the nearest training image's layout distance, whether that lies within the run's spread, and
     the nearest colour distance as a share of the run's colour reach (None for a run without colours)."""
-    from learning.nodes import colour_signature, signature, signature_distances
-    sig, colours = signature(obs.rgb)[None, :], colour_signature(obs.rgb)[None, :]
+    from learning.nodes import signature, signature_distances
+    sig = signature(obs.rgb)[None, :]
     layout = np.array([float(signature_distances(run.appearance, sig).min()) for run in runs])
     return {"layout": layout,
             "known": layout <= np.array([_appearance_reach(run) for run in runs]) * APPEARANCE_MARGIN,
-            "colour": [None if run.colours is None else
-                       float(((run.colours - colours) ** 2).sum(1).min()) / _colour_reach(run)[0] for run in runs]}
+            "colour": [None if run.colours is None else _nearest_colours(run, obs.rgb) / _colour_reach(run)[0]
+                       for run in runs]}
 
 
 def decide_task(evidence: dict, runs: list[Run], what: str) -> str:
@@ -107,6 +107,12 @@ def decide_task(evidence: dict, runs: list[Run], what: str) -> str:
 GREY_CHROMA = 3     # grey levels: an image whose pixels almost all have R, G and B this close is greyscale
 
 
+def _nearest_colours(run: Run, rgb: np.ndarray) -> float:
+    """The squared colour distance from `rgb` to the run's nearest training image (colour signatures)."""
+    from learning.nodes import colour_signature
+    return float(((run.colours - colour_signature(rgb)[None, :]) ** 2).sum(1).min())
+
+
 def _colour_reach(run: Run) -> tuple[float, float]:
     """How far from its nearest neighbour a training image's colours lie (leave one out): the farthest, and
     the COLOUR_FLOOR_QUANTILE of them (an ordinary picture's distance)."""
@@ -119,7 +125,6 @@ def _colour_reach(run: Run) -> tuple[float, float]:
 def check_colours(obs: Observation, run: Run, role: str) -> None:
     """Refuse a picture whose colours are unlike every training image's (greyscale, swapped channels, a hue
     shift): the encoder may map it to another state, and with confidence."""
-    from learning.nodes import colour_signature
     rgb = obs.rgb.astype(np.int16)
     chroma = np.maximum(np.abs(rgb[..., 0] - rgb[..., 1]), np.abs(rgb[..., 1] - rgb[..., 2]))
     if float(np.percentile(chroma, 99.5)) <= GREY_CHROMA:
@@ -127,10 +132,7 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
                       f"this scene's state with confidence")
     if run.colours is None:         # a run written before colour signatures were kept
         return
-
-    def nearest(rgb):
-        return float(((run.colours - colour_signature(rgb)[None, :]) ** 2).sum(1).min())
-    own = nearest(obs.rgb)
+    own = _nearest_colours(run, obs.rgb)
     reach, floor = _colour_reach(run)
     if own > reach * defaults.COLOUR_MARGIN:
         raise Refused(f"{role} image {obs.path} has colours unlike every training image of {run.task}: the model "
@@ -139,7 +141,7 @@ def check_colours(obs: Observation, run: Run, role: str) -> None:
     # swapped back, or its hues turned back, is most likely a swapped or hue-shifted one.
     for undo, what in ((_swap_red_blue, "red and blue swapped"), (lambda x: _turn_hue(x, 30), "hues turned"),
                        (lambda x: _turn_hue(x, -30), "hues turned")):
-        if own > floor and own > COLOUR_RATIO * nearest(undo(obs.rgb)):
+        if own > floor and own > COLOUR_RATIO * _nearest_colours(run, undo(obs.rgb)):
             raise Refused(f"{role} image {obs.path} looks like a {run.task} scene with its colours changed "
                           f"({what}?): the model cannot read it with confidence")
 

@@ -150,15 +150,13 @@ class PlanningScene:
         """Every segment sampled at `step` rad, endpoints included: Drake's edge check, which stops at the first
         collision (its step is the L2 joint distance, never coarser than `step` in any one joint)."""
         path = [np.asarray(q, float) for q in path]
+        if len(path) == 1:
+            return self.free(path[0])
         if self._held_up is not None:           # tilt changes slowly: every ~0.02 rad
             for qa, qb in zip(path[:-1], path[1:]):
                 n = max(1, int(np.ceil(np.max(np.abs(qb - qa)) / (4 * step))))
                 if not all(self.upright(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1)):
                     return False
-            if len(path) == 1 and not self.upright(path[0]):
-                return False
-        if len(path) == 1:
-            return bool(self.checker.CheckConfigCollisionFree(path[0]))
         self.checker.set_edge_step_size(step)
         try:
             return all(self.checker.CheckEdgeCollisionFree(qa, qb) for qa, qb in zip(path[:-1], path[1:]))
