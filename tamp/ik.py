@@ -24,16 +24,20 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
     After the given seeds, `random_restarts` seeds drawn uniformly within the
     joint limits (the same ones every call, so lowering is deterministic).
     Each seed is solved first without the distance constraint (~10x faster);
-    only an answer in collision is solved again with it.
+    only an answer in collision is solved again with it.  The constraint's checker context is made only
+    then (no answer collided in 90 random transitions of the three tasks) and dropped on return: the
+    checker updates every live context on each added shape (~0.7 ms a shape and context).
     """
     rng = np.random.default_rng(7)
     seeds = [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(random_restarts))]
+    distance_context = None
     for seed in seeds:
         q = _solve(scene, X_WT, seed, None)
         if q is not None and (not collision or scene.free(q)):
             return q
         if collision and q is not None:
-            q = _solve(scene, X_WT, seed, scene.ik_context)
+            distance_context = distance_context or scene.checker.MakeStandaloneModelContext()
+            q = _solve(scene, X_WT, seed, distance_context)
             if q is not None and scene.free(q):
                 return q
     return None

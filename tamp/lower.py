@@ -183,16 +183,16 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     if why:
         return None, why
     why = settle("place", "placed", [q["lift"]],
-                 [("set_down", "place", "place_high", "others"), ("lower", "place_high", "preplace", "held"),
-                  ("retreat", "place", "retreat", "placed")], "placing move and retreat")
+                 [("retreat", "place", "retreat", "placed"), ("set_down", "place", "place_high", "others"),
+                  ("lower", "place_high", "preplace", "held")], "placing move and retreat")
     if why:
         return None, why
     for seg in ("approach", "set_down", "lower"):
         paths[seg] = paths[seg][::-1]
-    # Phase 2: free moves between them.
-    free_moves = [("to_pregrasp", None, "pregrasp", "all"), ("transfer", "lift", "preplace", "held")]
-    if home:
-        free_moves.append(("to_home", "retreat", None, "placed"))
+    # Phase 2: free moves between them, in the order that changes the checker's objects least (each change
+    # re-adds shapes: ~1-5 ms): phase 1 ends holding the object, and the last move leaves every object standing.
+    free_moves = [("transfer", "lift", "preplace", "held")] + ([("to_home", "retreat", None, "placed")] if home else [])
+    free_moves.append(("to_pregrasp", None, "pregrasp", "all"))
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]

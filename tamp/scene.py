@@ -86,9 +86,6 @@ class PlanningScene:
         for finger in ("panda_leftfinger", "panda_rightfinger"):
             self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(
                 self.plant.GetBodyByName(finger, self.world.panda).index(), FINGER_PADDING_M)
-        # One context for IK's distance constraint: the checker updates every context it
-        # made whenever shapes change, so a new one per query would slow every later query.
-        self.ik_context = self.checker.MakeStandaloneModelContext()
         self.robot = robot
         self.lower = np.maximum(self.plant.GetPositionLowerLimits(), np.add(robot.q_min, POSITION_MARGIN_RAD))
         self.upper = np.minimum(self.plant.GetPositionUpperLimits(), np.subtract(robot.q_max, POSITION_MARGIN_RAD))
@@ -147,8 +144,9 @@ class PlanningScene:
         return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
 
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
-        """Every segment sampled at `step` rad, endpoints included: Drake's edge check, which stops at the first
-        collision (its step is the L2 joint distance, never coarser than `step` in any one joint)."""
+        """Every segment sampled so that no joint moves more than `step` rad between samples, endpoints included:
+        Drake's edge check, which stops at the first collision.  Its step is the L2 joint distance, so each
+        segment gets the step that makes its samples `step` apart in the joint that moves most."""
         path = [np.asarray(q, float) for q in path]
         if len(path) == 1:
             return self.free(path[0])
@@ -157,9 +155,13 @@ class PlanningScene:
                 n = max(1, int(np.ceil(np.max(np.abs(qb - qa)) / (4 * step))))
                 if not all(self.upright(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1)):
                     return False
-        self.checker.set_edge_step_size(step)
         try:
-            return all(self.checker.CheckEdgeCollisionFree(qa, qb) for qa, qb in zip(path[:-1], path[1:]))
+            for qa, qb in zip(path[:-1], path[1:]):
+                largest = float(np.max(np.abs(qb - qa)))
+                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest if largest else step)
+                if not self.checker.CheckEdgeCollisionFree(qa, qb):
+                    return False
+            return True
         finally:
             self.checker.set_edge_step_size(EDGE_STEP_RAD)
 

@@ -165,6 +165,25 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
     return s_dot, s_ddot, s_dddot
 
 
+def profile_states(profile, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of a one-DoF Ruckig trajectory from rest at each time, evaluated
+    from its seven constant-jerk phases at once (Trajectory.at_time, one call a sample, cost ~1 us each: 8 ms
+    for an action's 1 kHz samples)."""
+    phases = profile.profiles[0][0]
+    if phases.brake.duration > 0 or phases.accel.duration > 0:
+        raise ValueError("a trajectory from rest has no brake or acceleration pre-phase")
+    durations = np.asarray(phases.t, float)
+    begins = np.concatenate([[0.0], np.cumsum(durations)])
+    p0, v0, a0 = (np.asarray(x, float) for x in (phases.p, phases.v, phases.a))
+    jerk = np.asarray(phases.j, float)
+    t = np.clip(times, 0.0, begins[-1])
+    k = np.clip(np.searchsorted(begins, t, side="right") - 1, 0, len(durations) - 1)
+    dt = t - begins[k]
+    j = jerk[k]
+    return (p0[k] + dt * (v0[k] + dt * (a0[k] / 2 + dt * j / 6)), v0[k] + dt * (a0[k] + dt * j / 2),
+            a0[k] + dt * j)
+
+
 def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimits()):
     """(q, v, a) every SAMPLE_DT from rest at the curve's start to rest at its end (both ends included)."""
     from ruckig import DurationDiscretization, InputParameter, Result, Ruckig
@@ -179,8 +198,8 @@ def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimi
     if result not in (Result.Working, Result.Finished):
         raise RuntimeError(f"Ruckig could not time a curve of {curve.length:.3f} rad: {result}")
     n = max(1, int(round(profile.duration / SAMPLE_DT)))
-    states = np.array([[x[0] for x in profile.at_time(k * SAMPLE_DT)] for k in range(n + 1)])
-    s, sd, sdd = np.clip(states[:, 0], 0.0, curve.length), states[:, 1], states[:, 2]
+    s, sd, sdd = profile_states(profile, np.arange(n + 1) * SAMPLE_DT)
+    s = np.clip(s, 0.0, curve.length)
     s[0], s[-1], sd[[0, -1]], sdd[[0, -1]] = 0.0, curve.length, 0.0, 0.0
     d1, d2 = curve.at(s, 1), curve.at(s, 2)
     q = curve.at(s)

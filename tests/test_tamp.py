@@ -210,3 +210,22 @@ def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds()
             assert not scene.path_free_dense([qa, qb]) and not scene.path_free_dense([qb])
     assert verdicts == {True, False}        # both kinds of segment were met
     scene.set_objects(poses_for_state(task, CASES[task][0]))
+
+
+def test_an_ik_answer_in_collision_is_solved_again_keeping_its_distance(monkeypatch):
+    """solve_ik's second solve (with the minimum-distance constraint, on a context made for it) must still
+    reach the pose: the first answer is made to read as colliding, so that solve runs."""
+    from tamp.ik import POSITION_TOL_M, solve_ik
+    task = "box_manipulation"
+    scene = planning_scene(task)
+    scene.set_objects(poses_for_state(task, CASES[task][0]))
+    X = scene.tcp_pose(scene.home)
+    target = type(X)(X.rotation(), X.translation() + np.array([0.03, -0.02, -0.05]))
+    checks = []
+    free = scene.free
+    monkeypatch.setattr(scene, "free", lambda q: bool(checks.append(q)) or (len(checks) > 1 and free(q)))
+    q = solve_ik(scene, target, [scene.home], random_restarts=0)
+    monkeypatch.undo()
+    assert q is not None and len(checks) == 2       # the plain answer refused, the constrained one accepted
+    assert np.linalg.norm(scene.tcp_pose(q).translation() - target.translation()) <= 2 * POSITION_TOL_M
+    assert scene.free(q)

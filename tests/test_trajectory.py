@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT
 from scenes.robots import FR3, LIMIT_EPS, PANDA, ROBOTS
 from scenes.rules import Action
-from tamp.timing import SAMPLE_DT, build_trajectory, path_curves
+from tamp.timing import SAMPLE_DT, build_trajectory, path_curves, profile_states
 from tamp.trajectory_check import Motion, check_file, check_motions, derivatives
 
 SHARE = 0.9
@@ -34,6 +34,22 @@ def _within_limits(traj, robot, share=SHARE):
     assert np.all(np.abs(j) <= share * robot.limits("j") * 1.001)
     for k in (0, -1):                   # at rest at both ends, with zero acceleration
         assert not traj.v[k].any() and not traj.a[k].any()
+
+
+def test_the_phases_sampled_at_once_are_ruckigs_own_samples():
+    """profile_states evaluates the seven jerk phases itself; it must give what Ruckig's at_time gives, for
+    short moves that never reach a limit and long ones that cruise."""
+    from ruckig import DurationDiscretization, InputParameter, Ruckig, Trajectory
+    rng = np.random.default_rng(5)
+    for _ in range(60):
+        otg, inp, profile = Ruckig(1, SAMPLE_DT), InputParameter(1), Trajectory(1)
+        inp.current_position, inp.target_position = [0.0], [rng.uniform(1e-3, 4.0)]
+        inp.max_velocity, inp.max_acceleration = [rng.uniform(0.05, 3.0)], [rng.uniform(0.1, 10.0)]
+        inp.max_jerk, inp.duration_discretization = [rng.uniform(1.0, 300.0)], DurationDiscretization.Discrete
+        otg.calculate(inp, profile)
+        times = np.arange(int(round(profile.duration / SAMPLE_DT)) + 1) * SAMPLE_DT
+        expected = np.array([[x[0] for x in profile.at_time(t)] for t in times])
+        np.testing.assert_allclose(np.stack(profile_states(profile, times), axis=1), expected, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("robot", list(ROBOTS.values()), ids=list(ROBOTS))
