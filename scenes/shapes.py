@@ -91,10 +91,13 @@ def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
         return Part(Convex(str(foot_mesh(r))), at(0.0), None)
 
     def standing(r, h, rgba):
-        """A cylinder of radius r, height h from the base: drawn whole, colliding from its foot up."""
+        """A cylinder of radius r, height h from the base: drawn whole, colliding from its foot up (for the
+        planner, whose foot is the cylinder around it, the body and foot are that one cylinder)."""
+        drawn = Part(Cylinder(r, h), at(h / 2), rgba, collision=False)
+        if analytic_feet:
+            return [drawn, Part(Cylinder(r, h), at(h / 2), None)]
         body = h - FOOT_LIFT_M
-        return [Part(Cylinder(r, h), at(h / 2), rgba, collision=False),
-                Part(Cylinder(r, body), at(FOOT_LIFT_M + body / 2), None), foot(r)]
+        return [drawn, Part(Cylinder(r, body), at(FOOT_LIFT_M + body / 2), None), foot(r)]
 
     c = spec.color
     s = spec.size

@@ -97,6 +97,48 @@ def test_tasks_cli_json():
     assert rows["shelf_arrangement"]["transitions"] == 320 and rows["box_stacking"]["views"] == ["front", "left", "right"]
 
 
+def _inside(point, part, tol=1e-6) -> bool:
+    """`point` (object frame) lies in the primitive `part` (Box, Cylinder, Sphere or Capsule), to 1 um (meshes
+    are written to 8 digits)."""
+    from pydrake.geometry import Box, Capsule, Cylinder, Sphere
+    x, y, z = part.X_BG.inverse().multiply(point)
+    g = part.shape
+    if isinstance(g, Box):
+        return abs(x) <= g.width() / 2 + tol and abs(y) <= g.depth() / 2 + tol and abs(z) <= g.height() / 2 + tol
+    if isinstance(g, Cylinder):
+        return np.hypot(x, y) <= g.radius() + tol and abs(z) <= g.length() / 2 + tol
+    if isinstance(g, Sphere):
+        return np.linalg.norm([x, y, z]) <= g.radius() + tol
+    assert isinstance(g, Capsule)
+    return np.linalg.norm([x, y, z - np.clip(z, -g.length() / 2, g.length() / 2)]) <= g.radius() + tol
+
+
+def test_the_planners_object_shapes_hold_every_colliding_part_of_the_simulated_object():
+    """The planner checks each object with fewer, analytic parts (adding a shape costs milliseconds); they must
+    contain the simulation's collision geometry, so a motion free for the planner is free for the physics."""
+    import trimesh
+    from pydrake.geometry import Convex, Mesh
+    from scenes.rules import TASKS
+    from scenes.shapes import _trimesh_of, shape_parts
+    for task in TASKS:
+        for spec in get_layout(task).objects:
+            planner = [p for p in shape_parts(spec, analytic_feet=True) if p.collision]
+            for part in (p for p in shape_parts(spec) if p.collision):
+                if isinstance(part.shape, (Convex, Mesh)):
+                    points = trimesh.load(str(part.shape.source().path()), force="mesh").vertices
+                    points = [part.X_BG.multiply(v) for v in points]
+                else:
+                    points = _trimesh_of(part).vertices
+                outside = [v for v in points if not any(_inside(v, q) for q in planner
+                                                        if not isinstance(q.shape, (Convex, Mesh)))]
+                convex = [q for q in planner if isinstance(q.shape, Convex)]
+                if outside and convex:      # the bowl's hull is shared as it is: the same file
+                    assert any(q.shape.source().path() == part.shape.source().path() for q in convex), spec.name
+                    continue
+                assert not outside, f"{task} {spec.name}: {len(outside)} points of a colliding part lie outside"
+            assert len(planner) <= len([p for p in shape_parts(spec) if p.collision])
+
+
 def test_round_objects_stand_on_a_thin_foot_and_look_whole():
     """Only the foot touches the support (cheap contact); the fingers squeeze the fine body; the look is one cylinder."""
     from pydrake.geometry import Convex, Cylinder
