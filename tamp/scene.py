@@ -144,21 +144,28 @@ class PlanningScene:
         return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
 
     def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
-        """Every segment sampled so that no joint moves more than `step` rad between samples, endpoints included:
-        Drake's edge check, which stops at the first collision.  Its step is the L2 joint distance, so each
-        segment gets the step that makes its samples `step` apart in the joint that moves most."""
+        """Every segment sampled so that no joint moves more than `step` rad between samples, endpoints included,
+        and a held object's tilt tested every 4 steps (it changes slowly).
+
+        A segment longer than `step` goes to Drake's edge check, which stops at the first collision (its step is
+        the L2 joint distance, so each segment gets the one that makes its samples `step` apart in the joint that
+        moves most); a path already sampled that finely (a spline's dense samples) has each configuration
+        checked once, instead of every one twice as the end of one edge and the start of the next."""
         path = [np.asarray(q, float) for q in path]
         if len(path) == 1:
             return self.free(path[0])
-        if self._held_up is not None:           # tilt changes slowly: every ~0.02 rad
-            for qa, qb in zip(path[:-1], path[1:]):
-                n = max(1, int(np.ceil(np.max(np.abs(qb - qa)) / (4 * step))))
-                if not all(self.upright(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1)):
-                    return False
+        if self._held_up is not None and not all(self.upright(q) for q in _spaced(path, 4 * step)):
+            return False
         try:
+            if np.max(np.abs(path[1] - path[0])) <= step and not self.checker.CheckConfigCollisionFree(path[0]):
+                return False
             for qa, qb in zip(path[:-1], path[1:]):
                 largest = float(np.max(np.abs(qb - qa)))
-                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest if largest else step)
+                if largest <= step:
+                    if not self.checker.CheckConfigCollisionFree(qb):
+                        return False
+                    continue
+                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest)
                 if not self.checker.CheckEdgeCollisionFree(qa, qb):
                     return False
             return True
@@ -172,3 +179,19 @@ class PlanningScene:
         context = self.checker.plant_context()
         self.plant.SetPositions(context, np.asarray(q, float))
         return self.plant.EvalBodyPoseInWorld(context, self.hand) @ RigidTransform(TCP_IN_HAND)
+
+
+def _spaced(path: list, spacing: float) -> list:
+    """Configurations along `path` no more than `spacing` rad apart in any joint, measured along the path: its
+    ends, points within each longer segment, and of a finely sampled stretch one sample per `spacing`."""
+    out, since = [path[0]], 0.0
+    for qa, qb in zip(path[:-1], path[1:]):
+        largest = float(np.max(np.abs(qb - qa)))
+        if since + largest > spacing:
+            n = max(1, int(np.ceil(largest / spacing)))
+            out += [qa] if since > 0 else []
+            out += [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)[1:]]
+            since = 0.0
+        else:
+            since += largest
+    return out + ([path[-1]] if since > 0 else [])

@@ -1,11 +1,12 @@
 """Time the checked paths for a real Franka: jerk-limited, sampled at its 1 kHz control rate.
 
 A path of waypoints is cut into curves run from rest to rest.  Within a curve
-the waypoints are joined by a cubic spline (scipy) when it keeps within
+the waypoints are joined by a cubic spline when it keeps within
 ON_PATH_TOL_RAD of the checked straight segments on every joint; a corner
 that would pull it further away ends the curve (an RRT path's sharp corners
 become stops, a straight Cartesian move's gently curving IK samples one
-smooth run), and a curve of two waypoints is exactly its segment.  Ruckig
+smooth run), and a curve of two waypoints is exactly its segment.  The spline
+is Drake's (not-a-knot ends).  Ruckig
 then times the arc length s along each curve from rest to rest, jerk-limited,
 with bounds on s' s'' s''' that keep every joint's velocity, acceleration and
 jerk within TIMING_SHARE of the robot's limits:
@@ -53,10 +54,11 @@ class Curve:
         self.points = np.array(points, float)
         self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
         self.length = float(self.knots[-1])
-        self.spline = None
+        self.spline = None          # q(s) and its first three derivatives, where the curve has inner waypoints
         if len(self.points) > 2:
-            from scipy.interpolate import CubicSpline
-            self.spline = CubicSpline(self.knots, self.points, bc_type="natural")
+            from pydrake.trajectories import PiecewisePolynomial      # scipy.interpolate: 0.4 s to import
+            q = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(self.knots, self.points.T, False)
+            self.spline = [q, q.derivative(1), q.derivative(2), q.derivative(3)]
 
     @property
     def straight(self) -> bool:
@@ -66,7 +68,7 @@ class Curve:
         """The `order`-th derivative of q with respect to s at each s (shape (len(s), dof))."""
         s = np.atleast_1d(np.asarray(s, float))
         if self.spline is not None:
-            return self.spline(np.clip(s, 0.0, self.length), order)
+            return self.spline[order].vector_values(np.clip(s, 0.0, self.length)).T
         u = (self.points[1] - self.points[0]) / max(self.length, 1e-300)
         if order == 0:
             return self.points[0] + np.clip(s, 0.0, self.length)[:, None] * u

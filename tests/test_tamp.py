@@ -205,6 +205,8 @@ def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds()
         n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.005))
         every = all(scene.checker.CheckConfigCollisionFree(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1))
         assert scene.path_free_dense([qa, qb]) == every == scene.path_free_dense([qb, qa])
+        fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]     # a path sampled as finely as the step
+        assert scene.path_free_dense(fine) == every == scene.path_free_dense(fine[::-1])
         verdicts.add(every)
         if not scene.checker.CheckConfigCollisionFree(qb):
             assert not scene.path_free_dense([qa, qb]) and not scene.path_free_dense([qb])
@@ -229,3 +231,26 @@ def test_an_ik_answer_in_collision_is_solved_again_keeping_its_distance(monkeypa
     assert q is not None and len(checks) == 2       # the plain answer refused, the constrained one accepted
     assert np.linalg.norm(scene.tcp_pose(q).translation() - target.translation()) <= 2 * POSITION_TOL_M
     assert scene.free(q)
+
+
+def test_a_held_objects_tilt_is_tested_along_the_whole_path_at_its_spacing():
+    """_spaced picks the configurations whose tilt is tested: never more than the spacing apart along the path,
+    ends included, over long segments and finely sampled stretches alike."""
+    from tamp.scene import _spaced
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        path = list(np.cumsum(rng.normal(0, rng.choice([0.002, 0.05]), (rng.integers(2, 40), 7)), axis=0))
+        tested = _spaced(path, 0.02)
+        assert np.array_equal(tested[0], path[0]) and np.array_equal(tested[-1], path[-1])
+        along = [0.0]                # each tested configuration's place along the path (sum of segment maxima)
+        for qa, qb in zip(path[:-1], path[1:]):
+            along.append(along[-1] + np.max(np.abs(qb - qa)))
+        places = []
+        for q in tested:
+            for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
+                d = qb - qa
+                t = float(np.clip(np.dot(q - qa, d) / max(np.dot(d, d), 1e-300), 0, 1))
+                if np.allclose(qa + d * t, q, atol=1e-12):
+                    places.append(along[k] + t * (along[k + 1] - along[k]))
+                    break
+        assert len(places) == len(tested) and np.max(np.diff(places)) <= 0.02 + 1e-9
