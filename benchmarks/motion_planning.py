@@ -103,7 +103,8 @@ def main() -> int:
 def _figures(rows: list, task: str) -> tuple:
     t = np.array([float(r["planning_s"]) for r in rows if r["task"] == task])
     ok = np.mean([str(r["ok"]) == "True" for r in rows if r["task"] == task])
-    return float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), 100 * float(ok)
+    motion = np.mean([float(r["duration_s"]) for r in rows if r["task"] == task])
+    return float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), 100 * float(ok), float(motion)
 
 
 def _beside_baseline(baseline: Path, rows: list, argv: list) -> None:
@@ -126,12 +127,12 @@ def _beside_baseline(baseline: Path, rows: list, argv: list) -> None:
             before = list(csv.DictReader(f))
     print(f"\nBeside {baseline} (its own code, the same transitions and poses, run after these in a fresh process):\n")
     print("| task | median s now | before | ratio | p95 s now | before | ratio | max s now | before | ratio | "
-          "success now / before |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          "success now / before | mean motion s now / before |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for task in dict.fromkeys(r["task"] for r in rows):
         now, old = _figures(rows, task), _figures(before, task)
         cells = [f"{now[k]:.3f} | {old[k]:.3f} | {now[k] / old[k]:.2f}" for k in range(3)]
-        print(f"| {task} | " + " | ".join(cells) + f" | {now[3]:.1f} / {old[3]:.1f} % |")
+        print(f"| {task} | " + " | ".join(cells) + f" | {now[3]:.1f} / {old[3]:.1f} % | {now[4]:.2f} / {old[4]:.2f} |")
 
 
 if __name__ == "__main__":

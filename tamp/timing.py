@@ -1,12 +1,11 @@
 """Time the checked paths for a real Franka: jerk-limited, sampled at its 1 kHz control rate.
 
 A path of waypoints is cut into curves run from rest to rest.  Within a curve
-the waypoints are joined by a cubic spline when it keeps within
+the waypoints are joined by a natural cubic spline when it keeps within
 ON_PATH_TOL_RAD of the checked straight segments on every joint; a corner
 that would pull it further away ends the curve (an RRT path's sharp corners
 become stops, a straight Cartesian move's gently curving IK samples one
-smooth run), and a curve of two waypoints is exactly its segment.  The spline
-is Drake's (not-a-knot ends).  Ruckig
+smooth run), and a curve of two waypoints is exactly its segment.  Ruckig
 then times the arc length s along each curve from rest to rest, jerk-limited,
 with bounds on s' s'' s''' that keep every joint's velocity, acceleration and
 jerk within TIMING_SHARE of the robot's limits:
@@ -47,6 +46,39 @@ class Trajectory:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
+class NaturalCubic:
+    """The natural cubic spline through `points` (N, dof) at `knots` (N,): scipy's CubicSpline(bc_type="natural"),
+    whose import (scipy.interpolate) costs 0.4 s of every plan, and Drake's PiecewisePolynomial evaluates 1 kHz
+    samples ~7x slower.  Zero second derivative at both ends; the second derivatives M at the knots solve
+    h[k-1] M[k-1] + 2 (h[k-1] + h[k]) M[k] + h[k] M[k+1] = 6 (slope[k] - slope[k-1])."""
+
+    def __init__(self, knots: np.ndarray, points: np.ndarray):
+        self.knots = np.asarray(knots, float)
+        y = np.asarray(points, float)
+        h = np.diff(self.knots)
+        slope = np.diff(y, axis=0) / h[:, None]
+        n = len(h)
+        m = np.zeros_like(y)
+        if n > 1:
+            a = np.diag(2.0 * (h[:-1] + h[1:])) + np.diag(h[1:-1], 1) + np.diag(h[1:-1], -1)
+            m[1:-1] = np.linalg.solve(a, 6.0 * np.diff(slope, axis=0))
+        b = slope - h[:, None] * (2.0 * m[:-1] + m[1:]) / 6.0
+        c = (m[1:] - m[:-1]) / (6.0 * h[:, None])
+        # per interval, q(t) = y + b t + m/2 t^2 + c t^3 and its derivatives, highest power first (Horner)
+        self.coefficients = [np.stack(p, axis=1) for p in ((c, m[:-1] / 2.0, b, y[:-1]), (3.0 * c, m[:-1], b),
+                                                          (6.0 * c, m[:-1]), (6.0 * c,))]
+
+    def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
+        k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+        t = (s - self.knots[k])[:, None]
+        coefficients = self.coefficients[order][k]         # (len(s), powers, dof)
+        out = coefficients[:, 0].copy()
+        for power in range(1, coefficients.shape[1]):
+            out *= t
+            out += coefficients[:, power]
+        return out
+
+
 class Curve:
     """One rest-to-rest run along a path: q(s) over its joint-space arc length s in [0, length]."""
 
@@ -54,11 +86,7 @@ class Curve:
         self.points = np.array(points, float)
         self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
         self.length = float(self.knots[-1])
-        self.spline = None          # q(s) and its first three derivatives, where the curve has inner waypoints
-        if len(self.points) > 2:
-            from pydrake.trajectories import PiecewisePolynomial      # scipy.interpolate: 0.4 s to import
-            q = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(self.knots, self.points.T, False)
-            self.spline = [q, q.derivative(1), q.derivative(2), q.derivative(3)]
+        self.spline = NaturalCubic(self.knots, self.points) if len(self.points) > 2 else None
 
     @property
     def straight(self) -> bool:
@@ -68,7 +96,7 @@ class Curve:
         """The `order`-th derivative of q with respect to s at each s (shape (len(s), dof))."""
         s = np.atleast_1d(np.asarray(s, float))
         if self.spline is not None:
-            return self.spline[order].vector_values(np.clip(s, 0.0, self.length)).T
+            return self.spline(np.clip(s, 0.0, self.length), order)
         u = (self.points[1] - self.points[0]) / max(self.length, 1e-300)
         if order == 0:
             return self.points[0] + np.clip(s, 0.0, self.length)[:, None] * u

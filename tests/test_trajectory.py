@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT
 from scenes.robots import FR3, LIMIT_EPS, PANDA, ROBOTS
 from scenes.rules import Action
-from tamp.timing import SAMPLE_DT, build_trajectory, path_curves, profile_states
+from tamp.timing import SAMPLE_DT, NaturalCubic, build_trajectory, path_curves, profile_states
 from tamp.trajectory_check import Motion, check_file, check_motions, derivatives
 
 SHARE = 0.9
@@ -34,6 +34,22 @@ def _within_limits(traj, robot, share=SHARE):
     assert np.all(np.abs(j) <= share * robot.limits("j") * 1.001)
     for k in (0, -1):                   # at rest at both ends, with zero acceleration
         assert not traj.v[k].any() and not traj.a[k].any()
+
+
+def test_the_spline_is_scipys_natural_cubic_spline():
+    """NaturalCubic stands in for scipy's CubicSpline(bc_type="natural") (0.4 s to import at plan time): the same
+    values and first three derivatives, from 3 waypoints to 30, and zero curvature at both ends."""
+    from scipy.interpolate import CubicSpline
+    rng = np.random.default_rng(2)
+    for n in (3, 4, 7, 30):
+        points = np.cumsum(rng.normal(0, 0.2, (n, 7)), axis=0)
+        knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+        s = np.concatenate([np.linspace(0, knots[-1], 401), knots])
+        ours, theirs = NaturalCubic(knots, points), CubicSpline(knots, points, bc_type="natural")
+        for order in range(4):
+            np.testing.assert_allclose(ours(s, order), theirs(s, order), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(ours(knots, 0), points, atol=1e-12)
+        assert np.abs(ours(knots[[0, -1]], 2)).max() < 1e-9
 
 
 def test_the_phases_sampled_at_once_are_ruckigs_own_samples():
