@@ -77,8 +77,9 @@ class Part:
 def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
     """The primitives (or meshes) that make up one object, as Parts.
 
-    `analytic_feet`: each 8-sided collision foot as the cylinder around it (a superset), for the motion
-    planner's checker, where adding a Convex shape costs ~5 ms and objects are added at every stage."""
+    `analytic_feet`: for the motion planner's checker, where adding a shape costs milliseconds and objects are
+    added at every stage: each 8-sided collision foot as the cylinder around it (a superset), and a round
+    body with its foot as one cylinder (their exact union); only the bowl keeps a separate foot."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Mesh, Sphere
     from pydrake.math import RigidTransform
 

@@ -144,6 +144,9 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
               "placed": (others + [place], None)}
     seeds = [q_start, scene.home, *EXTRA_SEEDS]
     q, paths = {}, {}
+    scene.set_objects(*models["all"])      # the free moves run last: a start in collision fails first, at once
+    if not scene.free(q_start):
+        return None, f"to_pregrasp: start configuration in collision ({grasp.name} grasp)"
 
     def anchors(name, model, extra_seeds=()):
         """IK solutions for a contact-side waypoint, one per seed that converges (distinct ones)."""

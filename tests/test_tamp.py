@@ -254,3 +254,48 @@ def test_a_held_objects_tilt_is_tested_along_the_whole_path_at_its_spacing():
                     places.append(along[k] + t * (along[k + 1] - along[k]))
                     break
         assert len(places) == len(tested) and np.max(np.diff(places)) <= 0.02 + 1e-9
+
+
+def test_the_dense_check_catches_a_collision_at_either_end_of_a_finely_sampled_path():
+    """A path sampled finer than the step is checked one configuration at a time: one whose only colliding
+    configuration is its first or its last must still be refused."""
+    task = "shelf_arrangement"
+    scene = planning_scene(task)
+    scene.set_objects(poses_for_state(task, "11110000"))
+    rng = np.random.default_rng(8)
+    found = 0
+    while found < 5:
+        qa = rng.uniform(scene.lower, scene.upper)
+        qb = np.clip(qa + rng.normal(0, 0.3, 7), scene.lower, scene.upper)
+        n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.004))
+        fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]
+        free = [bool(scene.checker.CheckConfigCollisionFree(q)) for q in fine]
+        if not free[0] or all(free):
+            continue
+        first_hit = free.index(False)
+        path = fine[:first_hit + 1]             # free up to its last configuration, which collides
+        assert not scene.path_free_dense(path) and not scene.path_free_dense(path[::-1])
+        assert scene.path_free_dense(path[:-1]) and scene.path_free_dense(path[-2::-1])
+        found += 1
+    scene.set_objects(poses_for_state(task, CASES[task][0]))
+
+
+def test_a_path_that_tips_the_held_object_over_is_refused():
+    """path_free_dense tests a held object's tilt along the path, a long segment or finely sampled alike."""
+    from pydrake.math import RigidTransform
+    task = "box_manipulation"
+    scene = planning_scene(task)
+    R_WH = scene.tcp_pose(scene.home).rotation()
+    scene.set_objects([], held=(0, RigidTransform(R_WH.inverse(), [0.0, 0.0, 0.15])))   # upright at home
+    try:
+        assert scene.upright(scene.home)
+        tipped = scene.home.copy()
+        tipped[5] += 0.9                        # the wrist pitched by ~52 degrees
+        assert not scene.upright(tipped) and scene.checker.CheckConfigCollisionFree(tipped)
+        n = int(np.ceil(0.9 / 0.004))
+        fine = [scene.home + (tipped - scene.home) * t for t in np.linspace(0, 1, n + 1)]
+        assert not scene.path_free_dense([scene.home, tipped]) and not scene.path_free_dense(fine)
+        level = [q for q in fine if scene.upright(q)]
+        assert len(level) > 1 and scene.path_free_dense(level[:len(level) // 2])
+    finally:
+        scene.set_objects(poses_for_state(task, CASES[task][0]))
