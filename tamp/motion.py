@@ -2,9 +2,9 @@
 
 The Drake checker is OMPL's validity test; OMPL's simplifier shortcuts the
 path (a rope shortcut, then fewer vertices: on 27 shelf plans half the time of
-its full `simplifySolution` and 9 % shorter paths); every returned path is re-checked densely (DENSE_STEP_RAD) before it
-is trusted, and a path failing that re-check is planned again at a finer
-resolution.
+its full `simplifySolution` and 9 % shorter paths); every returned path is
+re-checked densely (DENSE_STEP_RAD) before it is trusted, and a path failing
+that re-check is planned again at a finer resolution.
 """
 from __future__ import annotations
 

@@ -157,12 +157,11 @@ class PlanningScene:
         if self._held_up is not None and not all(self.upright(q) for q in _spaced(path, 4 * step)):
             return False
         try:
-            if np.max(np.abs(path[1] - path[0])) <= step and not self.checker.CheckConfigCollisionFree(path[0]):
-                return False
-            for qa, qb in zip(path[:-1], path[1:]):
+            for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
                 largest = float(np.max(np.abs(qb - qa)))
-                if largest <= step:
-                    if not self.checker.CheckConfigCollisionFree(qb):
+                if largest <= step:         # the start is checked here once; every later qa was the last qb
+                    if (k == 0 and not self.checker.CheckConfigCollisionFree(qa)) or \
+                            not self.checker.CheckConfigCollisionFree(qb):
                         return False
                     continue
                 self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest)

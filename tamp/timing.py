@@ -46,6 +46,12 @@ class Trajectory:
         return float(self.t[-1]) if len(self.t) else 0.0
 
 
+def interval(breaks: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """For each x, the index k of the interval [breaks[k], breaks[k + 1]) it lies in (the first or last one
+    outside the breaks)."""
+    return np.clip(np.searchsorted(breaks, x, side="right") - 1, 0, len(breaks) - 2)
+
+
 class NaturalCubic:
     """The natural cubic spline through `points` (N, dof) at `knots` (N,): scipy's CubicSpline(bc_type="natural"),
     whose import (scipy.interpolate) costs 0.4 s of every plan, and Drake's PiecewisePolynomial evaluates 1 kHz
@@ -69,7 +75,7 @@ class NaturalCubic:
                                                           (6.0 * c, m[:-1]), (6.0 * c,))]
 
     def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
-        k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+        k = interval(self.knots, s)
         t = (s - self.knots[k])[:, None]
         coefficients = self.coefficients[order][k]         # (len(s), powers, dof)
         out = coefficients[:, 0].copy()
@@ -112,7 +118,7 @@ class Curve:
         if self.spline is None:
             return 0.0
         s = self.samples()
-        k = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
+        k = interval(self.knots, s)
         frac = (s - self.knots[k]) / np.maximum(self.knots[k + 1] - self.knots[k], 1e-300)
         chord = self.points[k] + frac[:, None] * (self.points[k + 1] - self.points[k])
         return float(np.max(np.abs(self.at(s) - chord)))
@@ -207,7 +213,7 @@ def profile_states(profile, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     p0, v0, a0 = (np.asarray(x, float) for x in (phases.p, phases.v, phases.a))
     jerk = np.asarray(phases.j, float)
     t = np.clip(times, 0.0, begins[-1])
-    k = np.clip(np.searchsorted(begins, t, side="right") - 1, 0, len(durations) - 1)
+    k = interval(begins, t)
     dt = t - begins[k]
     j = jerk[k]
     return (p0[k] + dt * (v0[k] + dt * (a0[k] / 2 + dt * j / 6)), v0[k] + dt * (a0[k] + dt * j / 2),
