@@ -330,7 +330,8 @@ def _on_off(value: str) -> bool:
 
 def _training_help(name: str) -> str:
     ours, paper, what = defaults.TRAINING[name]
-    return f"{what}: {ours}" + ("" if paper is None or paper == ours else f" (paper: {paper})")
+    text = f"{what}: {ours}" + ("" if paper is None or paper == ours else f" (paper: {paper})")
+    return text.replace("%", "%%")      # argparse formats help with %
 
 
 

@@ -59,3 +59,12 @@ def test_a_path_the_system_will_not_use_is_bad_input(tmp_path, capsys):
     code = cli.main(["plan", "--start", "x" * 300 + ".png", "--goal", "g.png", "--out", str(tmp_path / "p")])
     err = capsys.readouterr().err
     assert code == 2 and "File name too long" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_every_command_prints_its_help(capsys):
+    """A help text is formatted by argparse with %: one stray % in a default's description broke `train --help`."""
+    commands = cli.build_parser()._subparsers._group_actions[0].choices
+    assert "train" in commands
+    for name in commands:
+        assert cli.main([name, "--help"]) == 0, name
+        assert capsys.readouterr().out.startswith(f"usage: cli.py {name}"), name
