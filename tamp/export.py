@@ -171,7 +171,6 @@ def write_trajectory(path: Path, document: dict) -> tuple[Path, Path]:
 
 def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
     """FOLDER/ros2/action_NN.yaml and .json for each motion; the names written, relative to `folder`."""
-    import yaml
     folder = Path(folder)
     (folder / "ros2").mkdir(parents=True, exist_ok=True)
     for old in (folder / "ros2").glob("action_*.*"):      # an earlier try's, in this folder of ours
@@ -180,9 +179,82 @@ def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
     for n, motion in enumerate(motions):
         doc = ros_steps(motion, robot)
         stem = f"ros2/{ros_file_stem(n)}"
-        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)     # libyaml's: ~10x faster on 2500 points
-        atomic_write(folder / f"{stem}.yaml", yaml.dump(doc, Dumper=dumper, sort_keys=False, width=120).encode())
+        atomic_write(folder / f"{stem}.yaml", yaml_text(doc).encode())
         atomic_write(folder / f"{stem}.json", json.dumps(doc).encode())
         names += [f"{stem}.yaml", f"{stem}.json"]
     return names
 
+
+
+def yaml_text(doc) -> str:
+    """`doc` (dicts, lists, str, int, float, bool, None) as block YAML with flow lists of scalars.
+
+    PyYAML's dumpers represent every scalar in Python, even libyaml's: ~0.4 s for one action's 2500 points
+    of 22 numbers, a tenth of a `plan`.  This writes the same document in ~20 ms; `yaml.safe_load` reads
+    it back equal (tests/test_trajectory.py)."""
+    return "\n".join(_yaml_lines(doc, "")) + "\n"
+
+
+def _yaml_lines(value, pad: str) -> list[str]:
+    if isinstance(value, dict):
+        if not value:
+            return [pad + "{}"]
+        lines = []
+        for key, item in value.items():
+            head = f"{pad}{_yaml_key(str(key))}:"
+            if _flows(item):
+                lines.append(f"{head} {_yaml_flow(item)}")
+            else:
+                lines.append(head)
+                lines += _yaml_lines(item, pad + "  ")
+        return lines
+    if isinstance(value, list) and not _flows(value):
+        lines = []
+        for item in value:
+            inner = [f"{pad}- {_yaml_flow(item)}"] if _flows(item) else _yaml_lines(item, pad + "  ")
+            lines.append(pad + "- " + inner[0][len(pad) + 2:])
+            lines += inner[1:]
+        return lines
+    return [pad + _yaml_flow(value)]
+
+
+def _flows(value) -> bool:
+    """Written on one line: a scalar, an empty collection, or a list of scalars."""
+    if isinstance(value, dict):
+        return not value
+    if isinstance(value, list):
+        return all(not isinstance(x, (dict, list)) for x in value)
+    return True
+
+
+def _yaml_flow(value) -> str:
+    if isinstance(value, list):
+        return "[" + ", ".join(_yaml_scalar(x) for x in value) + "]"
+    return "{}" if isinstance(value, dict) else _yaml_scalar(value)
+
+
+_YAML_WORDS = {"y", "yes", "n", "no", "true", "false", "on", "off", "null", "~"}   # YAML 1.1 reads these as bool/null
+
+
+def _yaml_key(key: str) -> str:
+    plain = key.replace("_", "a").isalnum() and key.isascii() and not key[0].isdigit() and key.lower() not in _YAML_WORDS
+    return key if plain else json.dumps(key)
+
+
+def _yaml_scalar(x) -> str:
+    if x is None:
+        return "null"
+    if isinstance(x, (bool, np.bool_)):
+        return "true" if x else "false"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (float, np.floating)):
+        text = repr(float(x))
+        if text in ("inf", "-inf", "nan"):
+            return {"inf": ".inf", "-inf": "-.inf", "nan": ".nan"}[text]
+        mantissa, e, exponent = text.partition("e")
+        # YAML 1.1 (PyYAML, ROS 2's launch files) reads "1e-06" as a string: its floats need a point
+        return mantissa + ("" if "." in mantissa else ".0") + e + exponent
+    if isinstance(x, str):
+        return json.dumps(x)        # a JSON string is a YAML double-quoted scalar
+    raise TypeError(f"no YAML scalar for {type(x).__name__}")

@@ -222,3 +222,17 @@ def test_the_simulation_tracks_the_exported_samples():
     traj = motion.trajectory
     for k in range(0, len(traj.t), 97):
         assert np.allclose(sim.commanded.value(t0 + traj.t[k]).ravel()[:7], traj.q[k], atol=1e-9)
+
+
+def test_the_yaml_writer_reads_back_as_written():
+    """The ROS 2 files' own YAML writer against PyYAML's reader: tiny floats (YAML 1.1 needs their point),
+    words YAML reads as booleans, quotes, nesting."""
+    import yaml
+    from tamp.export import yaml_text
+    doc = {"format": "visual-tamp: v1", "n": 3, "tiny": [1e-06, -1e-05, 1e20, 0.1, -0.0, 2.0], "empty": [], "none": {},
+           "y": "on", "no": True, "nothing": None, "1st": 2,
+           "steps": [{"kind": "grasp", "goal": {"points": [{"positions": [0.1, 1e-9], "effort": []}]}},
+                     {"kind": "move", "segments": ["lift", "place"]}],
+           "nested": [[1, 2], [3]], "text": "é\n\"quoted\""}
+    assert yaml.safe_load(yaml_text(doc)) == doc
+    assert "1.0e-06" in yaml_text(doc)
