@@ -11,6 +11,9 @@ trajectories, replay and storyboard.
 from __future__ import annotations
 
 import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -61,7 +64,11 @@ class PlanOptions:
             raise BadInput(f"unknown robot {self.robot!r}: one of {', '.join(ROBOTS)}", "robot")
 
 
-_RENDERERS: dict = {}
+# Drake's renderers draw only on the thread that made them (their EGL context), and the physics releases
+# the GIL: so every render of a plan runs on this one thread, and the view is found beside the simulation.
+# The renderers (task -> Renderer) are the thread's own: it also frees them, when it ends at exit.
+_RENDERERS = threading.local()
+_CAMERA = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera")
 
 
 def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | None = None, *, log=None,
@@ -114,11 +121,16 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             raise Refused(f"{report.stop_reason} (plan.json says so)")
         if options.sim:
             log("setting up the simulation ...")
-            with timings.phase("view_s"):           # which camera took the start image: the checks use it
-                view = _camera_view(run, start, report.start_state["state"], options.seed)
+            # which camera took the start image (the checks look with it), found while the open loop runs
+            view_soon = _CAMERA.submit(_camera_view, run, start, report.start_state["state"], options.seed)
+            if options.closed_loop:
+                with timings.phase("view_s"):
+                    view = view_soon.result()[0]
             with timings.phase("execute_s"):
                 episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
                     else _open_loop(report, run, found, options, log)
+            with timings.phase("view_wait_s"):      # what the open loop did not hide of finding the view
+                view, timings["view_s"] = view_soon.result()
             with timings.phase("final_check_s"):
                 _verify(report, run, episode, view, options, timings)
         with timings.phase("storyboard_s"):
@@ -356,25 +368,37 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
 VIEW_PROBES = 3             # renders a view of the start node's state, to tell which camera took the start image
 
 
-def _camera_view(run: Run, start: Observation, state: str, seed: int) -> str:
+def _camera_view(run: Run, start: Observation, state: str, seed: int) -> tuple[str, float]:
     """Which of the task's cameras took the start image, from its pixels: the view whose renders of the
-    start node's believed state (fresh factors) look most like it.  The checks then look with it."""
+    start node's believed state (fresh factors) look most like it, and the seconds it took to find.
+    The checks then look with it.  On the camera thread."""
     from learning.nodes import signature, signature_distances
+    began = time.perf_counter()
+    _renderer(run.task)         # made here, where the final check renders too, even with only one view
     views = get_task(run.task).views
     if len(views) == 1:
-        return views[0]
+        return views[0], time.perf_counter() - began
     target = signature(start.rgb)[None, :]
     def distance(view):
-        probes = [signature(_render(run, state, view, seed + 104729 * k)) for k in range(VIEW_PROBES)]
+        probes = [signature(_render_here(run, state, view, seed + 104729 * k)) for k in range(VIEW_PROBES)]
         return float(signature_distances(np.stack(probes), target).min())
-    return min(views, key=distance)
+    return min(views, key=distance), time.perf_counter() - began
 
 
 def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:
     """`state` as the camera would see it now: seeded fresh factors, the run's distractors."""
-    from scenes.observe import Renderer, render_seeded
-    renderer = _RENDERERS.get(run.task) or _RENDERERS.setdefault(run.task, Renderer(run.task))
-    return render_seeded(renderer, state, view, seed, run.distractors)[0]
+    return _CAMERA.submit(_render_here, run, state, view, seed).result()
+
+
+def _render_here(run: Run, state: str, view: str, seed: int) -> np.ndarray:
+    from scenes.observe import render_seeded
+    return render_seeded(_renderer(run.task), state, view, seed, run.distractors)[0]
+
+
+def _renderer(task: str):
+    from scenes.observe import Renderer
+    made = _RENDERERS.__dict__
+    return made.get(task) or made.setdefault(task, Renderer(task))
 
 
 def _final_check(run: Run, state: str, view: str, seed: int, out: Path, goal_node: int) -> dict:
