@@ -61,8 +61,6 @@ class Simulation:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
         from pydrake.systems.analysis import Simulator
         from pydrake.systems.framework import DiagramBuilder
-        from pydrake.systems.primitives import TrajectorySource
-        from pydrake.trajectories import PiecewisePolynomial
         from scenes.world import build_world
         self.task = task
         self.faults = faults or Faults()
@@ -70,9 +68,9 @@ class Simulation:
         self.world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False,
                                  friction=self.faults.friction)
         builder.AddSystem(self.world.diagram)
-        self.source = builder.AddSystem(TrajectorySource(PiecewisePolynomial(np.zeros((8, 1))), 1))
+        self.commanded = builder.AddSystem(_sampled_command(8))   # what the arm and fingers track (arm q, finger)
         panda_name = self.world.plant.GetModelInstanceName(self.world.panda)
-        builder.Connect(self.source.get_output_port(),
+        builder.Connect(self.commanded.get_output_port(),
                         self.world.diagram.GetInputPort(f"plant_{panda_name}_desired_state"))
         self.visualizer = None
         if meshcat is not None:
@@ -87,15 +85,12 @@ class Simulation:
 
     # --- set-up and stepping ------------------------------------------------
     def reset(self, poses: list[ObjectPose], q_arm) -> None:
-        from pydrake.trajectories import PiecewisePolynomial
         q = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN, FINGER_OPEN]])
         self.plant.SetPositions(self.plant_context, self.world.panda, q)
         self.plant.SetVelocities(self.plant_context, self.world.panda, np.zeros(len(q)))
         for pose in poses:
             self.plant.SetFreeBodyPose(self.plant_context, self.world.objects[pose.index], pose.transform())
-        hold = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN]]).reshape(-1, 1)
-        self.commanded = PiecewisePolynomial(hold)      # what the arm and fingers track (arm q, finger position)
-        self.source.UpdateTrajectory(self.commanded)
+        self.commanded.hold(np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN]]))
         self.context.SetTime(0.0)
         self.simulator.Initialize()
 
@@ -111,7 +106,6 @@ class Simulation:
 
     def run(self, trajectory: Trajectory) -> SimulationResult:
         """Track `trajectory` from the current time, settle, and read the objects back."""
-        from pydrake.trajectories import PiecewisePolynomial
         t0 = self.context.get_time()
         wall = time.perf_counter()
         g = self._gripper_command(trajectory)
@@ -119,10 +113,10 @@ class Simulation:
         samples = np.vstack([trajectory.q.T, g[None, :]])
         derivatives = np.vstack([trajectory.v.T, g_dot[None, :]])
         if len(trajectory.t) < 2:      # nothing to move: hold still
-            self.commanded = PiecewisePolynomial(samples[:, :1])
+            self.commanded.hold(samples[:, 0])
         else:                          # through every 1 kHz sample of the export, with its velocity
-            self.commanded = PiecewisePolynomial.CubicHermite(t0 + trajectory.t, samples, derivatives)
-        self.source.UpdateTrajectory(self.commanded)
+            self.commanded.follow(t0 + trajectory.t, samples, derivatives)
+        self.context.SetTime(t0)       # the command changed: what was computed from the old one is stale
         when = {}           # object index -> the segment during which it first toppled or fell
         t_end = t0 + trajectory.duration + SETTLE_S
         for name, _, t_seg in [*trajectory.segments, ("settling", 0.0, np.inf)]:
@@ -176,6 +170,48 @@ class Simulation:
         if self.visualizer is not None:
             self.visualizer.StopRecording()
             self.visualizer.PublishRecording()
+
+
+def _sampled_command(size: int):
+    """A Drake system whose output is the commanded [x; dx/dt] at the context's time: the 1 kHz samples and
+    their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the end's outside them.
+
+    Drake's cubic PiecewisePolynomial through every sample, handed to a TrajectorySource (which differentiates
+    it) and freed again, cost ~130 ms an action: 8-15 % of the simulation's wall time."""
+    from pydrake.systems.framework import BasicVector, LeafSystem
+
+    class SampledCommand(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.hold(np.zeros(size))
+            self.DeclareVectorOutputPort("desired_state", BasicVector(2 * size), self._output,
+                                         prerequisites_of_calc={self.time_ticket()})
+
+        def hold(self, x) -> None:
+            self.follow(np.zeros(1), np.asarray(x, float).reshape(-1, 1), np.zeros((size, 1)))
+
+        def follow(self, t, x, xdot) -> None:
+            """Samples at times `t` (n,) of x and dx/dt, both (size, n)."""
+            self._t, self._x, self._xdot = np.asarray(t, float), np.asarray(x, float), np.asarray(xdot, float)
+
+        def value(self, t: float) -> np.ndarray:
+            """The commanded x at time t, (size, 1)."""
+            return self._at(t)[:size].reshape(-1, 1)
+
+        def _at(self, t: float) -> np.ndarray:
+            if len(self._t) == 1:
+                return np.concatenate([self._x[:, 0], self._xdot[:, 0]])
+            t = min(max(t, self._t[0]), self._t[-1])       # outside the samples: the nearest end's, as Drake's
+            k = min(int(np.searchsorted(self._t, t, side="right")) - 1, len(self._t) - 2)   # trajectories do
+            w = (t - self._t[k]) / (self._t[k + 1] - self._t[k])
+            x = self._x[:, k] + w * (self._x[:, k + 1] - self._x[:, k])
+            xdot = self._xdot[:, k] + w * (self._xdot[:, k + 1] - self._xdot[:, k])
+            return np.concatenate([x, xdot])
+
+        def _output(self, context, output) -> None:
+            output.SetFromVector(self._at(context.get_time()))
+
+    return SampledCommand()
 
 
 def _lost(reading: ObjectReading) -> str:

@@ -236,3 +236,20 @@ def test_the_yaml_writer_reads_back_as_written():
            "nested": [[1, 2], [3]], "text": "é\n\"quoted\""}
     assert yaml.safe_load(yaml_text(doc)) == doc
     assert "1.0e-06" in yaml_text(doc)
+
+
+def test_the_simulated_command_follows_the_samples_and_their_rates():
+    """The system the simulated arm tracks: samples and rates at their times, linear between, the ends'
+    outside, and a new command seen at once at an unchanged time (Drake caches outputs per time)."""
+    from tamp.simulate import _sampled_command
+    command = _sampled_command(2)
+    context = command.CreateDefaultContext()
+    port = command.get_output_port()
+    command.follow(np.array([0.0, 1.0]), np.array([[0.0, 1.0], [2.0, 4.0]]), np.array([[1.0, 3.0], [2.0, 2.0]]))
+    for t, expected in [(0.0, [0, 2, 1, 2]), (0.5, [0.5, 3, 2, 2]), (1.0, [1, 4, 3, 2]), (5.0, [1, 4, 3, 2]),
+                        (-1.0, [0, 2, 1, 2])]:
+        context.SetTime(t)
+        assert np.allclose(port.Eval(context), expected), t
+    command.hold(np.array([7.0, 8.0]))
+    context.SetTime(context.get_time())
+    assert np.allclose(port.Eval(context), [7, 8, 0, 0]) and np.allclose(command.value(3.0).ravel(), [7, 8])
