@@ -121,14 +121,23 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             raise Refused(f"{report.stop_reason} (plan.json says so)")
         if options.sim:
             log("setting up the simulation ...")
-            # which camera took the start image (the checks look with it), found while the open loop runs
-            view_soon = _CAMERA.submit(_camera_view, run, start, report.start_state["state"], options.seed)
+            # Which camera took the start image (the checks look with it): found while the open loop's physics
+            # runs (building the worlds or lowering beside the renderer's build only slows both: each holds the
+            # GIL), or at once for the closed loop, which observes from the first action.
+            simulating = threading.Event()
+            if options.closed_loop:
+                simulating.set()
+            view_soon = _CAMERA.submit(_when_set, simulating, _camera_view, run, start, report.start_state["state"],
+                                       options.seed)
             if options.closed_loop:
                 with timings.phase("view_s"):
                     view = view_soon.result()[0]
-            with timings.phase("execute_s"):
-                episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
-                    else _open_loop(report, run, found, options, log)
+            try:
+                with timings.phase("execute_s"):
+                    episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
+                        else _open_loop(report, run, found, options, log, simulating)
+            finally:
+                simulating.set()            # no world was built (every path refused) or the execution failed
             with timings.phase("view_wait_s"):      # what the open loop did not hide of finding the view
                 view, timings["view_s"] = view_soon.result()
             with timings.phase("final_check_s"):
@@ -279,12 +288,14 @@ def _report(run: Run, found, readings: dict, start: Observation, goal: Observati
 
 
 # -- the episode ----------------------------------------------------------------------
-def _executor(run: Run, start_state: str, options: PlanOptions, log):
+def _executor(run: Run, start_state: str, options: PlanOptions, log, physics: threading.Event | None = None):
     from tamp.execute import Executor
-    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot)
+    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot,
+                    on_physics=None if physics is None else physics.set)
 
 
-def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -> Episode | None:
+def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log,
+               physics: threading.Event | None = None) -> Episode | None:
     """The paths in turn until one reaches the goal (a fault-free run only: with faults one episode)."""
     from tamp.execute import check_sequence
     from scenes.rules import BadState
@@ -301,7 +312,7 @@ def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -
             report.paths_tried.append({**tried, "ok": False, "why": f"by the task rules: {illegal}"})
             log(f"path {k + 1}: refused by the task rules: {illegal}")
             continue
-        episode = run_episode(_executor(run, start_state, options, log), FixedSequence(acts),
+        episode = run_episode(_executor(run, start_state, options, log, physics), FixedSequence(acts),
                               rng=np.random.default_rng(options.seed), disturbances=options.disturbances,
                               stop=StopRule(at_failure=True))
         reached = episode.execution.final_state == goal_state
@@ -383,6 +394,11 @@ def _camera_view(run: Run, start: Observation, state: str, seed: int) -> tuple[s
         probes = [signature(_render_here(run, state, view, seed + 104729 * k)) for k in range(VIEW_PROBES)]
         return float(signature_distances(np.stack(probes), target).min())
     return min(views, key=distance), time.perf_counter() - began
+
+
+def _when_set(event: threading.Event, work, *args):
+    event.wait(timeout=60.0)        # set by the main thread; the timeout only guards against a bug there
+    return work(*args)
 
 
 def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:

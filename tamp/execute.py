@@ -125,8 +125,11 @@ class Executor:
     """
 
     def __init__(self, task: str, start_state: str, out_dir: Path | None = None, *, html: bool = True,
-                 faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT):
+                 faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT, on_physics=None):
+        """`on_physics`: called before each action's physics, which releases the GIL (a caller's other thread
+        can work then)."""
         self.log = log or (lambda text: print(text, file=sys.stderr))
+        self.on_physics = on_physics or (lambda: None)
         self.task = task
         self.rules = get_task(task)
         self.rules.check_state(start_state)
@@ -169,6 +172,7 @@ class Executor:
         saved = self.faults.open_early_s
         if slip:
             self.faults.open_early_s = SLIP_OPEN_AFTER_S
+        self.on_physics()
         try:
             outcome = self.sim.run(motion.trajectory)
         finally:
