@@ -46,7 +46,7 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
 def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | None:
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
-    from pydrake.solvers import SnoptSolver
+    from pydrake.solvers import Solve
     plant, hand = scene.plant, scene.hand
     ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=False)
     ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
@@ -62,5 +62,5 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | N
     seed = np.asarray(seed, float)
     ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
     ik.prog().SetInitialGuess(ik.q(), seed)
-    result = SnoptSolver().Solve(ik.prog())     # what Solve() picks for this program, without its ~0.3 ms choice
+    result = Solve(ik.prog())
     return result.GetSolution(ik.q()) if result.is_success() else None
