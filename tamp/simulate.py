@@ -177,7 +177,8 @@ def _sampled_command(size: int):
     their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the end's outside them.
 
     Drake's cubic PiecewisePolynomial through every sample, handed to a TrajectorySource (which differentiates
-    it) and freed again, cost ~130 ms an action: 8-15 % of the simulation's wall time."""
+    it), cost ~130 ms an action to build and free, and its allocations slowed every step: with this system
+    the real-time factor rose 1.45-1.70x (benchmarks/results/simulation_sampled_command.md)."""
     from pydrake.systems.framework import BasicVector, LeafSystem
 
     class SampledCommand(LeafSystem):
