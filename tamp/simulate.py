@@ -68,10 +68,9 @@ class Simulation:
         self.world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False,
                                  friction=self.faults.friction)
         builder.AddSystem(self.world.diagram)
-        self.commanded = SampledCommand(8)      # what the arm and fingers track (arm q, finger)
-        builder.AddSystem(self.commanded.system)
+        self.commanded = builder.AddSystem(_sampled_command(8))   # what the arm and fingers track (arm q, finger)
         panda_name = self.world.plant.GetModelInstanceName(self.world.panda)
-        builder.Connect(self.commanded.system.get_output_port(),
+        builder.Connect(self.commanded.get_output_port(),
                         self.world.diagram.GetInputPort(f"plant_{panda_name}_desired_state"))
         self.visualizer = None
         if meshcat is not None:
@@ -173,42 +172,47 @@ class Simulation:
             self.visualizer.PublishRecording()
 
 
-class SampledCommand:
-    """What the simulated arm and fingers track: [x; dx/dt] at the context's time, through the 1 kHz samples
-    and their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the ends' outside.
+def _sampled_command(size: int):
+    """A Drake system whose output is the commanded [x; dx/dt] at the context's time: the 1 kHz samples and
+    their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the end's outside them.
 
-    A linear B-spline of the samples in a TrajectorySource: built in ~8 ms an action and evaluated in C++
-    (no Python, so no GIL, at each step).  The cubic PiecewisePolynomial through every sample it replaces,
-    which TrajectorySource differentiated, cost ~130 ms an action and its allocations slowed every step
-    (real-time factor 1.45-1.70x lower: benchmarks/results/simulation_sampled_command.md)."""
+    Drake's cubic PiecewisePolynomial through every sample, handed to a TrajectorySource (which differentiates
+    it), cost ~130 ms an action to build and free, and its allocations slowed every step: with this system
+    the real-time factor rose 1.45-1.70x (benchmarks/results/simulation_sampled_command.md)."""
+    from pydrake.systems.framework import BasicVector, LeafSystem
 
-    def __init__(self, size: int):
-        from pydrake.systems.primitives import TrajectorySource
-        self.size = size
-        self.system = TrajectorySource(self._spline(np.zeros(1), np.zeros((size, 1)), np.zeros((size, 1))), 0)
+    class SampledCommand(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.hold(np.zeros(size))
+            self.DeclareVectorOutputPort("desired_state", BasicVector(2 * size), self._output,
+                                         prerequisites_of_calc={self.time_ticket()})
 
-    def hold(self, x) -> None:
-        self.follow(np.zeros(1), np.asarray(x, float).reshape(-1, 1), np.zeros((self.size, 1)))
+        def hold(self, x) -> None:
+            self.follow(np.zeros(1), np.asarray(x, float).reshape(-1, 1), np.zeros((size, 1)))
 
-    def follow(self, t, x, xdot) -> None:
-        """Samples at times `t` (n,) of x and dx/dt, both (size, n).  The caller refreshes the context's time:
-        Drake caches the output per time."""
-        self.trajectory = self._spline(np.asarray(t, float), np.asarray(x, float), np.asarray(xdot, float))
-        self.system.UpdateTrajectory(self.trajectory)
+        def follow(self, t, x, xdot) -> None:
+            """Samples at times `t` (n,) of x and dx/dt, both (size, n)."""
+            self._t, self._x, self._xdot = np.asarray(t, float), np.asarray(x, float), np.asarray(xdot, float)
 
-    def value(self, t: float) -> np.ndarray:
-        """The commanded x at time t, (size, 1)."""
-        return self.trajectory.value(t)[:self.size]
+        def value(self, t: float) -> np.ndarray:
+            """The commanded x at time t, (size, 1)."""
+            return self._at(t)[:size].reshape(-1, 1)
 
-    @staticmethod
-    def _spline(t, x, xdot):
-        from pydrake.math import BsplineBasis
-        from pydrake.trajectories import BsplineTrajectory
-        points = np.vstack([x, xdot])
-        if len(t) == 1:                 # held: two equal points (a B-spline of order 2 needs two)
-            t, points = np.array([t[0], t[0] + 1.0]), np.repeat(points, 2, axis=1)
-        knots = np.concatenate([[t[0]], t, [t[-1]]])
-        return BsplineTrajectory(BsplineBasis(2, knots), [points[:, k:k + 1] for k in range(len(t))])
+        def _at(self, t: float) -> np.ndarray:
+            if len(self._t) == 1:
+                return np.concatenate([self._x[:, 0], self._xdot[:, 0]])
+            t = min(max(t, self._t[0]), self._t[-1])       # outside the samples: the nearest end's, as Drake's
+            k = min(int(np.searchsorted(self._t, t, side="right")) - 1, len(self._t) - 2)   # trajectories do
+            w = (t - self._t[k]) / (self._t[k + 1] - self._t[k])
+            x = self._x[:, k] + w * (self._x[:, k + 1] - self._x[:, k])
+            xdot = self._xdot[:, k] + w * (self._xdot[:, k + 1] - self._xdot[:, k])
+            return np.concatenate([x, xdot])
+
+        def _output(self, context, output) -> None:
+            output.SetFromVector(self._at(context.get_time()))
+
+    return SampledCommand()
 
 
 def _lost(reading: ObjectReading) -> str:

@@ -241,10 +241,10 @@ def test_the_yaml_writer_reads_back_as_written():
 def test_the_simulated_command_follows_the_samples_and_their_rates():
     """The system the simulated arm tracks: samples and rates at their times, linear between, the ends'
     outside, and a new command seen at once at an unchanged time (Drake caches outputs per time)."""
-    from tamp.simulate import SampledCommand
-    command = SampledCommand(2)
-    context = command.system.CreateDefaultContext()
-    port = command.system.get_output_port()
+    from tamp.simulate import _sampled_command
+    command = _sampled_command(2)
+    context = command.CreateDefaultContext()
+    port = command.get_output_port()
     command.follow(np.array([0.0, 1.0]), np.array([[0.0, 1.0], [2.0, 4.0]]), np.array([[1.0, 3.0], [2.0, 2.0]]))
     for t, expected in [(0.0, [0, 2, 1, 2]), (0.5, [0.5, 3, 2, 2]), (1.0, [1, 4, 3, 2]), (5.0, [1, 4, 3, 2]),
                         (-1.0, [0, 2, 1, 2])]:
