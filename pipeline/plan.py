@@ -125,11 +125,10 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             # runs (building the worlds or lowering beside the renderer's build only slows both: each holds the
             # GIL), or at once for the closed loop, which observes from the first action.
             simulating = threading.Event()
-            if options.closed_loop:
-                simulating.set()
             view_soon = _CAMERA.submit(_when_set, simulating, _camera_view, run, start, report.start_state["state"],
                                        options.seed)
             if options.closed_loop:
+                simulating.set()
                 with timings.phase("view_s"):
                     view = view_soon.result()[0]
             try:

@@ -185,13 +185,12 @@ def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
     return names
 
 
-
 def yaml_text(doc) -> str:
     """`doc` (dicts, lists, str, int, float, bool, None) as block YAML with flow lists of scalars.
 
     PyYAML's dumpers represent every scalar in Python, even libyaml's: ~0.4 s for one action's 2500 points
-    of 22 numbers, a tenth of a `plan`.  This writes the same document in ~20 ms; `yaml.safe_load` reads
-    it back equal (tests/test_trajectory.py)."""
+    of 22 numbers, a tenth of a `plan`.  This writes the same document ~4x faster (96 ms against 390 ms for
+    2500 points, on a loaded machine); `yaml.safe_load` reads it back equal (tests/test_trajectory.py)."""
     return "\n".join(_yaml_lines(doc, "")) + "\n"
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from scenes.layout import cell_of, state_from_positions
 from scenes.panda import FINGER_OPEN
 from tamp.scene import ObjectPose, cell_pose
-from tamp.timing import Trajectory
+from tamp.timing import Trajectory, interval
 
 SETTLE_S = 0.3              # simulated after each action before the verdict
 TOPPLED_DEG = 20.0          # an object leaning more than this has toppled
@@ -193,7 +193,7 @@ def _sampled_command(size: int):
 
         def follow(self, t, x, xdot) -> None:
             """Samples at times `t` (n,) of x and dx/dt, both (size, n)."""
-            self._t, self._x, self._xdot = np.asarray(t, float), np.asarray(x, float), np.asarray(xdot, float)
+            self._t, self._points = np.asarray(t, float), np.vstack([np.asarray(x, float), np.asarray(xdot, float)])
 
         def value(self, t: float) -> np.ndarray:
             """The commanded x at time t, (size, 1)."""
@@ -201,13 +201,11 @@ def _sampled_command(size: int):
 
         def _at(self, t: float) -> np.ndarray:
             if len(self._t) == 1:
-                return np.concatenate([self._x[:, 0], self._xdot[:, 0]])
+                return self._points[:, 0]
             t = min(max(t, self._t[0]), self._t[-1])       # outside the samples: the nearest end's, as Drake's
-            k = min(int(np.searchsorted(self._t, t, side="right")) - 1, len(self._t) - 2)   # trajectories do
+            k = int(interval(self._t, t))                   # trajectories do
             w = (t - self._t[k]) / (self._t[k + 1] - self._t[k])
-            x = self._x[:, k] + w * (self._x[:, k + 1] - self._x[:, k])
-            xdot = self._xdot[:, k] + w * (self._xdot[:, k + 1] - self._xdot[:, k])
-            return np.concatenate([x, xdot])
+            return self._points[:, k] + w * (self._points[:, k + 1] - self._points[:, k])
 
         def _output(self, context, output) -> None:
             output.SetFromVector(self._at(context.get_time()))
