@@ -105,6 +105,9 @@ CARRY_TCP_SPEED_M_S = 1.5       # while an object is carried (lift, transfer, lo
 CARRY_TCP_ACCEL_M_S2 = 6.0      # and accelerates at most this much. Unbounded, RRT transfers reached 1.9 m/s and
                                 # 9-12 m/s2 and a held jar toppled (shelf 47 of 50 simulated); 1.0 / 4.0 and 1.5 / 6.0
                                 # both simulated 100 of 100 shelf transitions of the validation seeds 1 and 2
+GRASP_FORCE_N = 40.0            # the fingers squeeze every object with this (a franka_gripper Grasp goal's force, within the
+                                # hand's continuous 70 N; the simulation's too: 70 N simulated the same 100 % of the validation
+                                # transitions with more placement error, shelf median 3.0 against 2.5 mm)
 ON_PATH_TOL_RAD = 0.005         # a timed sample stays this close (each joint) to the collision-checked path
 POSITION_MARGIN_RAD = 0.06      # planned configurations keep this far inside the robot's position limits
                                 # (0.05 asked, plus the 0.005 a spline may stray from its checked segments)

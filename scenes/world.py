@@ -15,6 +15,7 @@ import numpy as np
 
 from scenes.layout import (CLUTTER, FLOOR_Z, SA_BOARD_T, SA_BOARD_Z, SA_SHELF_CENTER_X, SA_SHELF_DEPTH,
                            SA_UNIT_WIDTH, TABLE, ROOM, Layout, ObjectSpec, get_layout)
+from core.defaults import GRASP_FORCE_N
 from core.files import atomic_write
 from scenes.panda import (ARM_JOINTS, FINGER_JOINTS, FINGER_OPEN, cache_root, disabled_collision_pairs, panda_urdf,
                           panda_urdf_fingers_open)
@@ -230,7 +231,12 @@ def _apply_srdf_filters(plant, scene_graph, panda):
 ARM_KP = (800.0, 800.0, 800.0, 800.0, 300.0, 200.0, 100.0)
 ARM_KD = (80.0, 80.0, 80.0, 80.0, 25.0, 15.0, 8.0)
 ARM_EFFORT = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)   # N m, the Panda's torque limits
-FINGER_KP, FINGER_KD, FINGER_EFFORT = 1500.0, 10.0, 40.0  # squeezes with <= 40 N (the hand's continuous 70 N)
+# The fingers squeeze with GRASP_FORCE_N whatever the object's width, as a franka_gripper Grasp goal does: the PD
+# saturates at its effort limit for every object wider than 27 mm (tests/test_tamp.py checks each grasp). At kp 1500 it
+# was a spring (~34 N on the bowl, less on narrower objects): a bowl carried out of a shelf turned 11 deg in the pads
+# and toppled when set down (one transition of 50, seed 0, with the B-spline command); squeezed at 40 N it turned 8 deg
+# and stood.
+FINGER_KP, FINGER_KD, FINGER_EFFORT = 3000.0, 10.0, GRASP_FORCE_N
 ROBOT_MODES = ("free", "planning", "simulated")
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from core.defaults import ROS_SAMPLE_DT
+from core.defaults import GRASP_FORCE_N, ROS_SAMPLE_DT
 from core.files import atomic_write
 from scenes.panda import FINGER_OPEN
 from scenes.robots import PANDA, Robot
@@ -39,7 +39,6 @@ from tamp.timing import SAMPLE_DT, Trajectory
 FORMAT = "visual-tamp trajectory v2"
 ROS_FORMAT = "visual-tamp ros2 steps v1"
 GRIPPER_SPEED_M_S = 0.1         # width change per second in the gripper goals (libfranka's grasp example's speed)
-GRASP_FORCE_N = 40.0            # what the simulated fingers squeeze with at most
 GRASP_EPSILON_M = 0.01          # the Grasp goal succeeds when the pads stop within this of the named width
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from scenes.layout import cell_of, state_from_positions
 from scenes.panda import FINGER_OPEN
 from tamp.scene import ObjectPose, cell_pose
-from tamp.timing import Trajectory, interval
+from tamp.timing import Trajectory
 
 SETTLE_S = 0.3              # simulated after each action before the verdict
 TOPPLED_DEG = 20.0          # an object leaning more than this has toppled
@@ -68,9 +68,10 @@ class Simulation:
         self.world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False,
                                  friction=self.faults.friction)
         builder.AddSystem(self.world.diagram)
-        self.commanded = builder.AddSystem(_sampled_command(8))   # what the arm and fingers track (arm q, finger)
+        self.commanded = SampledCommand(8)      # what the arm and fingers track (arm q, finger)
+        builder.AddSystem(self.commanded.system)
         panda_name = self.world.plant.GetModelInstanceName(self.world.panda)
-        builder.Connect(self.commanded.get_output_port(),
+        builder.Connect(self.commanded.system.get_output_port(),
                         self.world.diagram.GetInputPort(f"plant_{panda_name}_desired_state"))
         self.visualizer = None
         if meshcat is not None:
@@ -172,45 +173,44 @@ class Simulation:
             self.visualizer.PublishRecording()
 
 
-def _sampled_command(size: int):
-    """A Drake system whose output is the commanded [x; dx/dt] at the context's time: the 1 kHz samples and
-    their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the end's outside them.
+class SampledCommand:
+    """What the simulated arm and fingers track: [x; dx/dt] at the context's time, through the 1 kHz samples
+    and their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the ends' outside.
 
-    Drake's cubic PiecewisePolynomial through every sample, handed to a TrajectorySource (which differentiates
-    it), cost ~130 ms an action to build and free, and its allocations slowed every step: with this system
-    the real-time factor rose 1.45-1.70x (benchmarks/results/simulation_sampled_command.md)."""
-    from pydrake.systems.framework import BasicVector, LeafSystem
+    A linear B-spline of the samples in a TrajectorySource, evaluated in C++: no Python call and no GIL at
+    each step, built in ~8 ms an action.  It replaced a Python system doing the same (1.1-1.3x slower
+    physics, and it held the GIL that plan's camera thread needs) and, before that, a cubic
+    PiecewisePolynomial through every sample that TrajectorySource differentiated (~130 ms an action to build
+    and free, 1.45-1.70x slower physics: benchmarks/results/simulation_sampled_command.md)."""
 
-    class SampledCommand(LeafSystem):
-        def __init__(self):
-            super().__init__()
-            self.hold(np.zeros(size))
-            self.DeclareVectorOutputPort("desired_state", BasicVector(2 * size), self._output,
-                                         prerequisites_of_calc={self.time_ticket()})
+    def __init__(self, size: int):
+        from pydrake.systems.primitives import TrajectorySource
+        self.size = size
+        self.trajectory = self._spline(np.zeros(1), np.zeros((size, 1)), np.zeros((size, 1)))
+        self.system = TrajectorySource(self.trajectory, 0)
 
-        def hold(self, x) -> None:
-            self.follow(np.zeros(1), np.asarray(x, float).reshape(-1, 1), np.zeros((size, 1)))
+    def hold(self, x) -> None:
+        self.follow(np.zeros(1), np.asarray(x, float).reshape(-1, 1), np.zeros((self.size, 1)))
 
-        def follow(self, t, x, xdot) -> None:
-            """Samples at times `t` (n,) of x and dx/dt, both (size, n)."""
-            self._t, self._points = np.asarray(t, float), np.vstack([np.asarray(x, float), np.asarray(xdot, float)])
+    def follow(self, t, x, xdot) -> None:
+        """Samples at times `t` (n,) of x and dx/dt, both (size, n).  The caller refreshes the context's time:
+        Drake caches the output per time."""
+        self.trajectory = self._spline(np.asarray(t, float), np.asarray(x, float), np.asarray(xdot, float))
+        self.system.UpdateTrajectory(self.trajectory)
 
-        def value(self, t: float) -> np.ndarray:
-            """The commanded x at time t, (size, 1)."""
-            return self._at(t)[:size].reshape(-1, 1)
+    def value(self, t: float) -> np.ndarray:
+        """The commanded x at time t, (size, 1)."""
+        return self.trajectory.value(t)[:self.size]
 
-        def _at(self, t: float) -> np.ndarray:
-            if len(self._t) == 1:
-                return self._points[:, 0]
-            t = min(max(t, self._t[0]), self._t[-1])       # outside the samples: the nearest end's, as Drake's
-            k = int(interval(self._t, t))                   # trajectories do
-            w = (t - self._t[k]) / (self._t[k + 1] - self._t[k])
-            return self._points[:, k] + w * (self._points[:, k + 1] - self._points[:, k])
-
-        def _output(self, context, output) -> None:
-            output.SetFromVector(self._at(context.get_time()))
-
-    return SampledCommand()
+    @staticmethod
+    def _spline(t, x, xdot):
+        from pydrake.math import BsplineBasis
+        from pydrake.trajectories import BsplineTrajectory
+        points = np.vstack([x, xdot])
+        if len(t) == 1:                 # held: two equal points (a B-spline of order 2 needs two)
+            t, points = np.array([t[0], t[0] + 1.0]), np.repeat(points, 2, axis=1)
+        knots = np.concatenate([[t[0]], t, [t[-1]]])
+        return BsplineTrajectory(BsplineBasis(2, knots), [points[:, k:k + 1] for k in range(len(t))])
 
 
 def _lost(reading: ObjectReading) -> str:

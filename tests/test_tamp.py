@@ -299,3 +299,26 @@ def test_a_path_that_tips_the_held_object_over_is_refused():
         assert len(level) > 1 and scene.path_free_dense(level[:len(level) // 2])
     finally:
         scene.set_objects(poses_for_state(task, CASES[task][0]))
+
+
+@pytest.mark.parametrize("task", list(CASES))
+def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_force(task):
+    """A franka_gripper Grasp goal squeezes with its force whatever the width: the simulated finger's PD must
+    saturate at that force on every object and grasp (a spring would squeeze narrow objects more weakly)."""
+    from core.defaults import GRASP_FORCE_N
+    from scenes.layout import get_layout
+    from scenes.panda import FINGER_JOINTS
+    from scenes.world import build_world
+    from tamp.grasps import closing_width_m, grasps_for
+    from tamp.timing import FINGER_CLOSED
+    world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False, friction=1.0)
+    plant = world.plant
+    finger = next(plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(world.panda)
+                  if plant.get_joint_actuator(i).joint().name() == FINGER_JOINTS[0])
+    assert finger.effort_limit() == GRASP_FORCE_N
+    kp = finger.get_controller_gains().p
+    layout = get_layout(task)
+    for index, spec in enumerate(layout.objects):
+        for grasp in grasps_for(task, index):
+            squeeze_at_contact = kp * (closing_width_m(spec, grasp) / 2 - FINGER_CLOSED)
+            assert squeeze_at_contact >= GRASP_FORCE_N, (spec.kind, grasp.name, squeeze_at_contact)

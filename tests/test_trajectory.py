@@ -177,6 +177,8 @@ def test_the_ros2_export_holds_joint_trajectories_between_gripper_goals(fr3_exec
     grasp, move = doc["steps"][1]["goal"], doc["steps"][3]["goal"]
     assert set(grasp) == {"width", "epsilon", "speed", "force"} and set(grasp["epsilon"]) == {"inner", "outer"}
     assert 0.01 < grasp["width"] < 0.08 and move["width"] == 0.08 and move["speed"] > 0
+    from core.defaults import GRASP_FORCE_N
+    assert grasp["force"] == GRASP_FORCE_N        # what the simulated fingers squeezed with
     for step in doc["steps"][::2]:
         trajectory = step["goal"]["trajectory"]
         assert trajectory["joint_names"] == list(FR3.joint_names)
@@ -241,10 +243,10 @@ def test_the_yaml_writer_reads_back_as_written():
 def test_the_simulated_command_follows_the_samples_and_their_rates():
     """The system the simulated arm tracks: samples and rates at their times, linear between, the ends'
     outside, and a new command seen at once at an unchanged time (Drake caches outputs per time)."""
-    from tamp.simulate import _sampled_command
-    command = _sampled_command(2)
-    context = command.CreateDefaultContext()
-    port = command.get_output_port()
+    from tamp.simulate import SampledCommand
+    command = SampledCommand(2)
+    context = command.system.CreateDefaultContext()
+    port = command.system.get_output_port()
     command.follow(np.array([0.0, 1.0]), np.array([[0.0, 1.0], [2.0, 4.0]]), np.array([[1.0, 3.0], [2.0, 2.0]]))
     for t, expected in [(0.0, [0, 2, 1, 2]), (0.5, [0.5, 3, 2, 2]), (1.0, [1, 4, 3, 2]), (5.0, [1, 4, 3, 2]),
                         (-1.0, [0, 2, 1, 2])]:
