@@ -89,13 +89,10 @@ def appearance_reaches(signatures: np.ndarray, colours: np.ndarray | None) -> di
 
 
 def save_appearance(folder: Path, signatures: np.ndarray, colours: np.ndarray) -> None:
-    """FOLDER/appearance.npz: the signatures (layout as float16) and their reaches.
-
-    Stored, not deflated: every plan reads three runs' signatures, and inflating them cost ~30 ms a run
-    (4.6 MB; hashing the larger file for the manifest check costs ~3 ms more)."""
+    """FOLDER/appearance.npz: the signatures (layout as float16) and their reaches."""
     signatures = np.asarray(signatures).astype(np.float16)
     reaches = appearance_reaches(signatures.astype(np.float32), colours)
-    np.savez(Path(folder) / "appearance.npz", signatures=signatures, colours=np.asarray(colours, np.float32),
+    np.savez_compressed(Path(folder) / "appearance.npz", signatures=signatures, colours=np.asarray(colours, np.float32),
                         **{k: np.float64(v) for k, v in reaches.items()})
 
 

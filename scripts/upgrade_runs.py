@@ -1,19 +1,14 @@
 """Bring run folders written by an older `train` up to what planning reads fast, and sign them again.
 
 Adds what `train` now writes itself: encoder.onnx (the encoder for OpenCV's DNN module: planning then
-never imports torch), the appearance reaches in appearance.npz (so that planning need not compare
-thousands of training images with each other), and appearance.npz stored rather than deflated (planning
-reads it faster).  The shipped defaults were upgraded with
+never imports torch) and the appearance reaches in appearance.npz (so that planning need not compare
+thousands of training images with each other).  The shipped defaults were upgraded with
     .venv/bin/python scripts/upgrade_runs.py models/box_manipulation models/box_stacking models/shelf_arrangement
 """
 from __future__ import annotations
 
-import os
 import sys
-import zipfile
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -33,26 +28,9 @@ def upgrade(folder: Path) -> list[str]:
     if not reaches and colours is not None:
         save_appearance(folder, signatures, colours)
         added.append("appearance reaches")
-    if _deflated(folder / "appearance.npz"):
-        _store(folder / "appearance.npz")
-        added.append("appearance.npz stored, not deflated")
     if added:
         write_manifest(folder)
     return added
-
-
-def _deflated(path: Path) -> bool:
-    with zipfile.ZipFile(path) as archive:
-        return any(member.compress_type != zipfile.ZIP_STORED for member in archive.infolist())
-
-
-def _store(path: Path) -> None:
-    """The same arrays, bit for bit, in a stored (uncompressed) .npz, replacing the file at once."""
-    with np.load(path, allow_pickle=False) as f:
-        arrays = {name: f[name] for name in f.files}
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
 
 
 def main(folders: list[str]) -> int:
