@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import sys
 import threading
-import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,9 +63,11 @@ class PlanOptions:
             raise BadInput(f"unknown robot {self.robot!r}: one of {', '.join(ROBOTS)}", "robot")
 
 
-# Drake's renderers draw only on the thread that made them (their EGL context), and the physics releases
-# the GIL: so every render of a plan runs on this one thread, and the view is found beside the simulation.
-# The renderers (task -> Renderer) are the thread's own: it also frees them, when it ends at exit.
+# Drake's renderers draw only on the thread that made them (their EGL context): every render of a plan runs on
+# this one thread, which also frees its renderers (task -> Renderer) when it ends at exit.  Not beside the
+# physics: a render or a renderer's build holds the GIL in C++ for tens of milliseconds, and the physics waits
+# for it after each trajectory segment (a one-action box-stacking plan simulated in 1.6-1.75 s beside them
+# against 1.06-1.15 s after them, and its whole plan took 3.2 s against 2.7 s).
 _RENDERERS = threading.local()
 _CAMERA = ThreadPoolExecutor(max_workers=1, thread_name_prefix="camera")
 
@@ -121,24 +122,18 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             raise Refused(f"{report.stop_reason} (plan.json says so)")
         if options.sim:
             log("setting up the simulation ...")
-            # Which camera took the start image (the checks look with it): found while the open loop's physics
-            # runs (building the worlds or lowering beside the renderer's build only slows both: each holds the
-            # GIL), or at once for the closed loop, which observes from the first action.
-            simulating = threading.Event()
-            view_soon = _CAMERA.submit(_when_set, simulating, _camera_view, run, start, report.start_state["state"],
-                                       options.seed)
+            # Which camera took the start image (the checks look with it): before the closed loop, which
+            # observes from the first action; after the open loop's execution otherwise.
+            view = None
             if options.closed_loop:
-                simulating.set()
                 with timings.phase("view_s"):
-                    view = view_soon.result()[0]
-            try:
-                with timings.phase("execute_s"):
-                    episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
-                        else _open_loop(report, run, found, options, log, simulating)
-            finally:
-                simulating.set()            # no world was built (every path refused) or the execution failed
-            with timings.phase("view_wait_s"):      # what the open loop did not hide of finding the view
-                view, timings["view_s"] = view_soon.result()
+                    view = _camera_view(run, start, report.start_state["state"], options.seed)
+            with timings.phase("execute_s"):
+                episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
+                    else _open_loop(report, run, found, options, log)
+            if view is None:
+                with timings.phase("view_s"):
+                    view = _camera_view(run, start, report.start_state["state"], options.seed)
             with timings.phase("final_check_s"):
                 _verify(report, run, episode, view, options, timings)
         with timings.phase("storyboard_s"):
@@ -287,14 +282,12 @@ def _report(run: Run, found, readings: dict, start: Observation, goal: Observati
 
 
 # -- the episode ----------------------------------------------------------------------
-def _executor(run: Run, start_state: str, options: PlanOptions, log, physics: threading.Event | None = None):
+def _executor(run: Run, start_state: str, options: PlanOptions, log):
     from tamp.execute import Executor
-    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot,
-                    on_physics=None if physics is None else physics.set)
+    return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot)
 
 
-def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log,
-               physics: threading.Event | None = None) -> Episode | None:
+def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -> Episode | None:
     """The paths in turn until one reaches the goal (a fault-free run only: with faults one episode)."""
     from tamp.execute import check_sequence
     from scenes.rules import BadState
@@ -311,7 +304,7 @@ def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log,
             report.paths_tried.append({**tried, "ok": False, "why": f"by the task rules: {illegal}"})
             log(f"path {k + 1}: refused by the task rules: {illegal}")
             continue
-        episode = run_episode(_executor(run, start_state, options, log, physics), FixedSequence(acts),
+        episode = run_episode(_executor(run, start_state, options, log), FixedSequence(acts),
                               rng=np.random.default_rng(options.seed), disturbances=options.disturbances,
                               stop=StopRule(at_failure=True))
         reached = episode.execution.final_state == goal_state
@@ -378,26 +371,23 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
 VIEW_PROBES = 3             # renders a view of the start node's state, to tell which camera took the start image
 
 
-def _camera_view(run: Run, start: Observation, state: str, seed: int) -> tuple[str, float]:
+def _camera_view(run: Run, start: Observation, state: str, seed: int) -> str:
     """Which of the task's cameras took the start image, from its pixels: the view whose renders of the
-    start node's believed state (fresh factors) look most like it, and the seconds it took to find.
-    The checks then look with it.  On the camera thread."""
+    start node's believed state (fresh factors) look most like it.  The checks then look with it."""
+    return _CAMERA.submit(_camera_view_here, run, start, state, seed).result()
+
+
+def _camera_view_here(run: Run, start: Observation, state: str, seed: int) -> str:
     from learning.nodes import signature, signature_distances
-    began = time.perf_counter()
     _renderer(run.task)         # made here, where the final check renders too, even with only one view
     views = get_task(run.task).views
     if len(views) == 1:
-        return views[0], time.perf_counter() - began
+        return views[0]
     target = signature(start.rgb)[None, :]
     def distance(view):
         probes = [signature(_render_here(run, state, view, seed + 104729 * k)) for k in range(VIEW_PROBES)]
         return float(signature_distances(np.stack(probes), target).min())
-    return min(views, key=distance), time.perf_counter() - began
-
-
-def _when_set(event: threading.Event, work, *args):
-    event.wait(timeout=60.0)        # set by the main thread; the timeout only guards against a bug there
-    return work(*args)
+    return min(views, key=distance)
 
 
 def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:
@@ -405,15 +395,20 @@ def _render(run: Run, state: str, view: str, seed: int) -> np.ndarray:
     return _CAMERA.submit(_render_here, run, state, view, seed).result()
 
 
+# plan's renders (the view probes, the final check, the closed loop's camera) light the scene with one rig, fresh
+# factors otherwise: a renderer a rig, and building all four took ~0.35 s of every simulated plan (one, ~0.08 s).
+CHECK_LIGHT_RIG = 0
+
+
 def _render_here(run: Run, state: str, view: str, seed: int) -> np.ndarray:
     from scenes.observe import render_seeded
-    return render_seeded(_renderer(run.task), state, view, seed, run.distractors)[0]
+    return render_seeded(_renderer(run.task), state, view, seed, run.distractors, rig=CHECK_LIGHT_RIG)[0]
 
 
 def _renderer(task: str):
     from scenes.observe import Renderer
     made = _RENDERERS.__dict__
-    return made.get(task) or made.setdefault(task, Renderer(task))
+    return made.get(task) or made.setdefault(task, Renderer(task, light_rig_count=CHECK_LIGHT_RIG + 1))
 
 
 def _final_check(run: Run, state: str, view: str, seed: int, out: Path, goal_node: int) -> dict:

@@ -8,7 +8,7 @@ so the same seed always gives the same image.
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from functools import lru_cache
 
 import numpy as np
@@ -159,9 +159,10 @@ def _parked(i: int):
 class Renderer:
     """A task's world with a context to render observations in (one per process)."""
 
-    def __init__(self, task: str):
+    def __init__(self, task: str, light_rig_count: int = N_LIGHT_RIGS):
+        """`light_rig_count`: the first rigs only (each is a renderer to build: ~0.08 s)."""
         self.task = task
-        self.world = build_world(task)
+        self.world = build_world(task, light_rig_count=light_rig_count)
         self.context = self.world.diagram.CreateDefaultContext()
         self.plant_context = self.world.plant.GetMyMutableContextFromRoot(self.context)
         self.sg_context = self.world.scene_graph.GetMyMutableContextFromRoot(self.context)
@@ -242,6 +243,10 @@ def postprocess(rgb: np.ndarray, factors: Factors, size: int) -> np.ndarray:
 
 
 def render_seeded(renderer: Renderer, state: str, view: str, seed: int, distractors: int = 0,
-                  size: int = DEFAULT_SIZE, width: int | None = None) -> tuple[np.ndarray, Factors]:
+                  size: int = DEFAULT_SIZE, width: int | None = None,
+                  rig: int | None = None) -> tuple[np.ndarray, Factors]:
+    """`state` under factors drawn from `seed`; `rig`: under that light rig instead of the drawn one."""
     factors = sample_factors(renderer.task, state, view, np.random.default_rng(seed), distractors)
+    if rig is not None:
+        factors = replace(factors, rig=rig)
     return renderer.render(state, factors, size, width), factors

@@ -125,11 +125,8 @@ class Executor:
     """
 
     def __init__(self, task: str, start_state: str, out_dir: Path | None = None, *, html: bool = True,
-                 faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT, on_physics=None):
-        """`on_physics`: called before each action's physics, which releases the GIL (a caller's other thread
-        can work then)."""
+                 faults: Faults | None = None, log=None, robot: str = DEFAULT_ROBOT):
         self.log = log or (lambda text: print(text, file=sys.stderr))
-        self.on_physics = on_physics or (lambda: None)
         self.task = task
         self.rules = get_task(task)
         self.rules.check_state(start_state)
@@ -172,7 +169,6 @@ class Executor:
         saved = self.faults.open_early_s
         if slip:
             self.faults.open_early_s = SLIP_OPEN_AFTER_S
-        self.on_physics()
         try:
             outcome = self.sim.run(motion.trajectory)
         finally:

@@ -160,3 +160,18 @@ def test_round_objects_stand_on_a_thin_foot_and_look_whole():
             body = next(p for p in parts if p.rgba is not None)
             assert not body.collision and isinstance(body.shape, Cylinder)
             assert abs(body.X_BG.translation()[2] - body.shape.length() / 2) < 1e-12     # drawn from the base
+
+
+def test_a_renderer_of_the_first_rig_renders_as_the_full_one_under_that_rig(renderers):
+    """plan's checks build one light rig only: its images must be the full renderer's under rig 0, and a
+    rig it lacks must not be drawn."""
+    from scenes.observe import Renderer
+    one = Renderer("box_stacking", light_rig_count=1)
+    full = renderers("box_stacking")
+    a, fa = render_seeded(one, "110100100", "front", seed=3, size=96, rig=0)
+    b, fb = render_seeded(full, "110100100", "front", seed=3, size=96, rig=0)
+    assert fa.rig == fb.rig == 0 and np.array_equal(a, b)
+    c, fc = render_seeded(full, "110100100", "front", seed=3, size=96, rig=1)
+    assert fc.rig == 1 and np.abs(a.astype(int) - c.astype(int)).mean() > 1.0    # another rig lights it otherwise
+    with pytest.raises(IndexError):
+        one.render("110100100", fc, 96)
