@@ -178,10 +178,10 @@ class SampledCommand:
     and their rates, linear between samples (at most ~1e-6 rad from a cubic through them), the ends' outside.
 
     A linear B-spline of the samples in a TrajectorySource, evaluated in C++: no Python call and no GIL at
-    each step, built in ~8 ms an action.  It replaced a Python system doing the same (1.1-1.3x slower
-    physics, and it held the GIL that plan's camera thread needs) and, before that, a cubic
-    PiecewisePolynomial through every sample that TrajectorySource differentiated (~130 ms an action to build
-    and free, 1.45-1.70x slower physics: benchmarks/results/simulation_sampled_command.md)."""
+    each step, built in ~8 ms an action.  It replaced a Python system doing the same (box stacking's physics
+    1.31x faster without it, the others 1.00-1.04x: benchmarks/results/simulation_bspline_grip.md) and, before
+    that, a cubic PiecewisePolynomial through every sample that TrajectorySource differentiated (~130 ms an
+    action to build and free, 1.45-1.70x slower physics: benchmarks/results/simulation_sampled_command.md)."""
 
     def __init__(self, size: int):
         from pydrake.systems.primitives import TrajectorySource
