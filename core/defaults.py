@@ -101,10 +101,11 @@ SUPPORT_HALF = 5                # confidence: an edge backed by n action pairs s
 
 # -- trajectories for the real arm (tamp/timing.py, scenes/robots.py) ----------------------
 TIMING_SHARE = 0.9              # velocities, accelerations and jerks stay within this share of the robot's limits
-CARRY_TCP_SPEED_M_S = 1.5       # while an object is carried (lift, transfer, lowering) the TCP moves at most this fast
-CARRY_TCP_ACCEL_M_S2 = 6.0      # and accelerates at most this much. Unbounded, RRT transfers reached 1.9 m/s and
-                                # 9-12 m/s2 and a held jar toppled (shelf 47 of 50 simulated); 1.0 / 4.0 and 1.5 / 6.0
-                                # both simulated 100 of 100 shelf transitions of the validation seeds 1 and 2
+CARRY_TCP_SPEED_M_S = 1.0       # while an object is carried (lift, transfer, lowering) the TCP moves at most this fast
+CARRY_TCP_ACCEL_M_S2 = 4.0      # and accelerates at most this much. Unbounded, RRT transfers reached 1.9 m/s and
+                                # 9-12 m/s2 and a held jar toppled (shelf 47 of 50 simulated). At 1.5 / 6.0 a bowl held by
+                                # its rim turned in the pads over a fast transfer and toppled (shelf seed 4: 49 of 50);
+                                # 1.0 / 4.0 simulated 50 of 50 on each of the shelf seeds 1, 2, 4 and 5
 GRASP_FORCE_N = 40.0            # the fingers squeeze every object with this (a franka_gripper Grasp goal's force, within the
                                 # hand's continuous 70 N; the simulation's too: 70 N simulated the same 100 % of the validation
                                 # transitions with more placement error, shelf median 3.0 against 2.5 mm)
