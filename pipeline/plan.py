@@ -124,16 +124,14 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             log("setting up the simulation ...")
             # Which camera took the start image (the checks look with it): before the closed loop, which
             # observes from the first action; after the open loop's execution otherwise.
-            view = None
-            if options.closed_loop:
+            def find_view() -> str:
                 with timings.phase("view_s"):
-                    view = _camera_view(run, start, report.start_state["state"], options.seed)
+                    return _camera_view(run, start, report.start_state["state"], options.seed)
+            view = find_view() if options.closed_loop else None
             with timings.phase("execute_s"):
                 episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
                     else _open_loop(report, run, found, options, log)
-            if view is None:
-                with timings.phase("view_s"):
-                    view = _camera_view(run, start, report.start_state["state"], options.seed)
+            view = view or find_view()
             with timings.phase("final_check_s"):
                 _verify(report, run, episode, view, options, timings)
         with timings.phase("storyboard_s"):

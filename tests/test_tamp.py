@@ -313,8 +313,7 @@ def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_forc
     from tamp.timing import FINGER_CLOSED
     world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False, friction=1.0)
     plant = world.plant
-    finger = next(plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices(world.panda)
-                  if plant.get_joint_actuator(i).joint().name() == FINGER_JOINTS[0])
+    finger = plant.GetJointActuatorByName(FINGER_JOINTS[0], world.panda)
     assert finger.effort_limit() == GRASP_FORCE_N
     kp = finger.get_controller_gains().p
     layout = get_layout(task)
