@@ -11,7 +11,7 @@ data="${1:-data/budget}"; out="${2:-benchmarks/results/budget}"; shift 2 || true
 families=("$@"); [ ${#families[@]} -gt 0 ] || families=(bm_t bm_s bm_st bs_f bs_d sa_0d sa_5d)
 py=.venv/bin/python
 models="${MODELS:-raw,pca,pc-siamese,ce-siamese}"
-mkdir -p "$out"
+mkdir -p "$out" "$data/tables"
 for family in "${families[@]}"; do
     spec=($($py benchmarks/families.py "$family"))
     $py cli.py collect "${spec[@]}" --pairs 2250 --val 250 --seed 21 --resume --workers 2 --out "$data/$family" >/dev/null
