@@ -34,8 +34,19 @@ from learning.benchmark import tables, tsne_figure          # noqa: E402
 from learning.config import TABLE_ROWS, TrainConfig         # noqa: E402
 
 
+SHIPPABLE = ("pc-siamese", "ce-siamese")    # the rows a shipped default is chosen from (scripts/make_default_runs.sh)
+
+
+def row_config(model: str, epochs, augment: int, seed: int, **kw) -> TrainConfig:
+    """A row's training settings.  The table reads the roadmap alone; only the rows a shipped default can come
+    from fit the occupancy head (`plan` and `evaluate --reader head` need it; on one core a head costs
+    minutes)."""
+    return TrainConfig(model=model, augment=augment, seed=seed, epochs=epochs, occupancy_head=model in SHIPPABLE,
+                       **kw)
+
+
 def wanted(model: str, epochs, augment: int, seed: int, task: str) -> dict:
-    cfg = TrainConfig(model=model, augment=augment, seed=seed, epochs=epochs).resolved(task).to_dict()
+    cfg = row_config(model, epochs, augment, seed).resolved(task).to_dict()
     cfg.pop("device")
     return cfg
 
@@ -117,7 +128,7 @@ def main():
         if (reuse is None and plain is not None and args.augment > 0
                 and reusable(plain, hyper, data, augment_blind=True) == "same"
                 and not sees_augmented_tuples(
-                    TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs).resolved(task),
+                    row_config(model, epochs, args.augment, args.seed).resolved(task),
                     train_pairs.pairs, len(train_pairs.paths))):
             print(f"{model}: never sees augmented tuples; reusing the plain table's {plain}", file=sys.stderr, flush=True)
             run, reuse = plain, "plain"
@@ -127,7 +138,7 @@ def main():
             print(f"{model}: reusing {run}, rebuilding its roadmap", file=sys.stderr, flush=True)
             rebuild_roadmap(run, hyper)
         elif reuse is None:
-            cfg = TrainConfig(model=model, augment=args.augment, seed=args.seed, epochs=epochs, device="cpu")
+            cfg = row_config(model, epochs, args.augment, args.seed, device="cpu")
             train_run(str(data), cfg, str(run), force=True, progress=False)
         config = json.loads((run / "config.json").read_text())
         key = {"weights": config.get("weights_sha256"), "data": str(data.resolve()), "queries": args.queries,
