@@ -26,5 +26,6 @@ for task in box_manipulation box_stacking shelf_arrangement; do
     mkdir -p models
     cp -r "$data/runs/$task" "models/$task"
     rm -f "models/$task/curves.png"
+    $py -c "import sys; from learning.run import write_manifest; write_manifest(sys.argv[1])" "models/$task"  # signed without it
 done
 du -sh models
