@@ -214,13 +214,21 @@ def heat_map(rows: dict[tuple[str, str], dict], families: list[str], models: lis
 
 def table_figures(out: Path) -> dict:
     """Every table of a grid folder as data, the training times (which no two runs share) left out: two grids
-    gave the same figures when these are equal."""
+    gave the same figures when these are equal.  Numbers count to 4 decimals (the tables print 1 or 2): a
+    float32 score summed in another thread order differs in its 8th digit."""
     import csv
     tables = {"summary": (Path(out) / "summary.csv").read_text()}
     for path in sorted((Path(out) / "tables").glob("*.csv")):
-        tables[path.stem] = [{k: v for k, v in row.items() if k != "train_seconds"}
+        tables[path.stem] = [{k: _to_4_decimals(v) for k, v in row.items() if k != "train_seconds"}
                              for row in csv.DictReader(path.read_text().splitlines())]
     return tables
+
+
+def _to_4_decimals(cell: str) -> str:
+    try:
+        return f"{float(cell):.4f}"
+    except ValueError:
+        return cell
 
 
 def write_tables(out: Path, rows: dict[tuple[str, str], dict], families: list[str], models: list[str]) -> None:
