@@ -19,8 +19,9 @@ TRAINING = {
     "latent_dim": (12, 12, "latent dimension, all models"),
     "image_size": (64, 256, "input side in px (images are resized with area averaging)"),
     "epochs_autoencoder": (30, 500, "epochs of AE, beta-VAE, PC-AE, PC-VAE"),
-    "epochs_siamese": (100, 100, "epochs of PC-Siamese and CE-Siamese (40 misread 0.6-1.0 % of BM_st's fresh val "
-                                 "images at the budget, 100 0.2-0.3 %, two seeds each)"),
+    "epochs_siamese": (100, 100, "epochs of PC-Siamese and CE-Siamese (at the budget 40 misread or refused 0.6-1.5 % "
+                                 "of BM_st's fresh val images, 100 0.4-0.9 %, two seeds each: "
+                                 "benchmarks/results/budget/bm_st_epochs.md)"),
     "batch_size": (64, 64, "tuples a batch (AE/VAE in the paper; ours for all)"),
     "lr": (1e-3, None, "Adam learning rate"),
     "base_channels": (8, None, "channels of the ResNet's first stage, doubling per stage (not stated in the paper)"),
