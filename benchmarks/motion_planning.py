@@ -6,7 +6,8 @@ Prints a Markdown table; cuRobo's GPU planner reports a 0.031 s median, and
 we print our ratio to it.
 
     .venv/bin/python benchmarks/motion_planning.py [--tasks box_manipulation,...] [--limit N] [--csv FILE]
-        [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0] [--baseline /path/to/old-checkout]
+        [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0] [--shuffle-objects] [--no-library]
+        [--baseline /path/to/old-checkout]
 
 `--baseline DIR` then runs DIR's own copy of this script (a checkout of the code before, with its .venv) on
 the same transitions and poses in a fresh process, and prints its figures beside these with their ratio.
@@ -55,8 +56,15 @@ def main() -> int:
                              "leaves them (placement error median 2-3 mm, max ~10 mm)")
     parser.add_argument("--yaw-noise-deg", type=float, default=0.0, help="and turned by up to this")
     parser.add_argument("--seed", type=int, default=0, help="of the pose noise")
+    parser.add_argument("--shuffle-objects", action="store_true",
+                        help="each transition with the objects in random cells (not in cell order, as the motion "
+                             "library was built): arrangements a plan meets after its first action")
+    parser.add_argument("--no-library", action="store_true", help="plan from scratch (tamp.experience unused)")
     parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
     args = parser.parse_args()
+    if args.baseline and (args.shuffle_objects or args.no_library):
+        parser.error("--baseline runs the old script with these flags, which it lacks: leave out "
+                     "--shuffle-objects and --no-library")
     rng = np.random.default_rng(args.seed)
     rows, summary = [], []
     for task in args.tasks.split(","):
@@ -64,31 +72,33 @@ def main() -> int:
         if args.limit:
             cases = cases[:args.limit]
         t0 = time.perf_counter()
-        scene = PlanningScene(task)
+        scene = PlanningScene(task, use_library=not args.no_library)
         setup_s = time.perf_counter() - t0
-        times, ok, rrt, failures = [], 0, 0, []
+        times, ok, rrt, library, failures = [], 0, 0, 0, []
         for state, action in tqdm(cases, desc=task, unit="transition", file=sys.stderr):
+            order = rng.permutation(state.count("1")) if args.shuffle_objects else None
             poses = [noisy(p, rng, args.pose_noise_mm / 1000, np.radians(args.yaw_noise_deg))
-                     for p in poses_for_state(task, state)]
+                     for p in poses_for_state(task, state, order)]
             motion = lower_action(scene, poses, action, scene.home)
             times.append(motion.planning_s)
             ok += motion.ok
             rrt += any(s[1] == "rrt_connect" for s in motion.segments)
+            library += any(s[1] == "library" for s in motion.segments)
             if not motion.ok:
                 failures.append(f"{state} {action}: {motion.reason}")
             rows.append({"task": task, "state": state, "action": str(action), "ok": motion.ok,
                          "planning_s": round(motion.planning_s, 4), "duration_s": round(motion.duration_s, 3),
                          "grasp": motion.grasp, "reason": motion.reason})
         t = np.array(times)
-        summary.append((task, len(cases), ok, rrt, float(np.median(t)), float(np.percentile(t, 95)), float(t.max()),
-                        setup_s))
+        summary.append((task, len(cases), ok, rrt, library, float(np.median(t)), float(np.percentile(t, 95)),
+                        float(t.max()), setup_s))
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)
-    print("| task | directed transitions | motion success | with RRT-Connect | median s | p95 s | max s | "
-          "median / cuRobo 0.031 s | checker set-up s |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for task, n, ok, rrt, med, p95, mx, setup in summary:
-        print(f"| {task} | {n} | {100 * ok / n:.1f} % | {rrt} | {med:.3f} | {p95:.3f} | {mx:.3f} | "
+    print("| task | directed transitions | motion success | with RRT-Connect | with a library path | median s | "
+          "p95 s | max s | median / cuRobo 0.031 s | checker set-up s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for task, n, ok, rrt, library, med, p95, mx, setup in summary:
+        print(f"| {task} | {n} | {100 * ok / n:.1f} % | {rrt} | {library} | {med:.3f} | {p95:.3f} | {mx:.3f} | "
               f"{med / CUROBO_MEDIAN_S:.1f}x | {setup:.2f} |")
     if args.csv:
         with open(args.csv, "w", newline="") as f:

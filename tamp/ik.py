@@ -18,7 +18,7 @@ RANDOM_RESTARTS = 8
 
 
 def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
-             random_restarts: int = RANDOM_RESTARTS) -> np.ndarray | None:
+             random_restarts: int = RANDOM_RESTARTS, quick_first: bool = False) -> np.ndarray | None:
     """A configuration putting the TCP at `X_WT`, tried from each seed in turn; None if none converges.
 
     After the given seeds, `random_restarts` seeds drawn uniformly within the
@@ -27,12 +27,17 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
     only an answer in collision is solved again with it.  The constraint's checker context is made only
     then (no answer collided in 90 random transitions of the three tasks) and dropped on return: the
     checker updates every live context on each added shape (~0.7 ms a shape and context).
+    `quick_first` tries NLopt's SLSQP before SNOPT on each seed: for a target a few cm from its seed (the
+    straight moves) it takes ~0.9 ms against ~2.6, lands within ~1e-3 rad of SNOPT's answer, and fails on ~8 %
+    of such problems, which SNOPT then solves (100 random ones, a probe).
     """
     rng = np.random.default_rng(7)
     seeds = [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(random_restarts))]
     distance_context = None
     for seed in seeds:
-        q = _solve(scene, X_WT, seed, None)
+        q = _solve(scene, X_WT, seed, None, quick=True) if quick_first else None
+        if q is None or (collision and not scene.free(q)):
+            q = _solve(scene, X_WT, seed, None)
         if q is not None and (not collision or scene.free(q)):
             return q
         if collision and q is not None:
@@ -43,10 +48,10 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
     return None
 
 
-def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | None:
+def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = False) -> np.ndarray | None:
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
-    from pydrake.solvers import Solve
+    from pydrake.solvers import NloptSolver, Solve, SolverOptions
     plant, hand = scene.plant, scene.hand
     ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=False)
     ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
@@ -62,5 +67,10 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context) -> np.ndarray | N
     seed = np.asarray(seed, float)
     ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
     ik.prog().SetInitialGuess(ik.q(), seed)
-    result = Solve(ik.prog())
+    if quick:
+        options = SolverOptions()
+        options.SetOption(NloptSolver.id(), "algorithm", "LD_SLSQP")
+        result = NloptSolver().Solve(ik.prog(), seed, options)
+    else:
+        result = Solve(ik.prog())
     return result.GetSolution(ik.q()) if result.is_success() else None

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.defaults import CARRY_TCP_ACCEL_M_S2, CARRY_TCP_SPEED_M_S, TIMING_SHARE
-from scenes.layout import cell_of
+from scenes.layout import cell_of, state_from_positions
 from scenes.rules import Action
 from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, closing_width_m,
                          grasps_for)
@@ -99,7 +99,7 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     """
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
-    q_b = solve_ik(scene, X_b, [q_a], random_restarts=0)
+    q_b = solve_ik(scene, X_b, [q_a], random_restarts=0, quick_first=True)
     if q_b is not None and _follows_line(scene, [q_a, q_b], X_a, X_b) and scene.path_free_dense([q_a, q_b]):
         return [q_a, q_b]
     p_a, p_b = X_a.translation(), X_b.translation()
@@ -107,7 +107,7 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     path = [q_a]
     for k in range(1, n + 1):
         X_k = RigidTransform(X_b.rotation(), p_a + (p_b - p_a) * k / n)
-        q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0)
+        q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0, quick_first=True)
         if q_k is None or np.max(np.abs(q_k - path[-1])) > MAX_STEP_JUMP_RAD:
             return None
         if not scene.path_free_dense([path[-1], q_k]):
@@ -117,8 +117,12 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
 
 
 def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start,
-               at_pick: Approach, at_place: Approach, home: bool = True):
-    """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason)."""
+               at_pick: Approach, at_place: Approach, home: bool = True, cells: tuple[int, int] = (-1, -1),
+               state: str = ""):
+    """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason).
+
+    `cells` (pick, place) and `state` look up what the scene's library found before: first IK seeds, paths
+    before RRT."""
     from pydrake.math import RigidTransform
     others = [p for p in poses if p.index != target.index]
     u_pick, d_pick = np.asarray(at_pick.direction_W), at_pick.distance_m
@@ -148,12 +152,13 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     if not scene.free(q_start):
         return None, f"to_pregrasp: start configuration in collision ({grasp.name} grasp)"
 
-    def anchors(name, model, extra_seeds=()):
-        """IK solutions for a contact-side waypoint, one per seed that converges (distinct ones)."""
+    def anchors(name, model, extra_seeds=(), near=()):
+        """IK solutions for a contact-side waypoint, one per seed that converges (distinct ones); `near` seeds
+        (the library's, a few mm from the answer) first, solved like a straight move's."""
         found = []
-        for seed in solve_ik_seeds([*extra_seeds, *seeds], scene):
+        for k, seed in enumerate(solve_ik_seeds([*near, *extra_seeds, *seeds], scene)):
             scene.set_objects(*models[model])
-            sol = solve_ik(scene, X[name], [seed], random_restarts=0)
+            sol = solve_ik(scene, X[name], [seed], random_restarts=0, quick_first=k < len(near))
             if sol is not None and all(np.max(np.abs(sol - f)) > 0.1 for f in found):
                 found.append(sol)
                 yield sol
@@ -170,9 +175,9 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         paths[seg] = path
         return True
 
-    def settle(name, model, extra_seeds, chains, moves):
+    def settle(name, model, extra_seeds, near, chains, moves):
         """The first IK solution of `name` from which every straight move in `chains` is free; "" or why not."""
-        for q[name] in anchors(name, model, extra_seeds):
+        for q[name] in anchors(name, model, extra_seeds, near):
             if all(chain(*c) for c in chains):
                 return ""
         if name in q:
@@ -181,11 +186,13 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
 
     # Phase 1: the contact-side waypoints from IK, the straight moves chained out from them
     # (the approach, set-down and lowering are chained backwards and then reversed).
-    why = settle("grasp", "all", (), [("approach", "grasp", "pregrasp", "all"), ("lift_off", "grasp", "clear", "others"),
-                                      ("lift", "clear", "lift", "held")], "approach and lift")
+    library, (pick, drop) = scene.library, cells
+    why = settle("grasp", "all", (), library.seed(target.index, pick, grasp.name, "grasp", state),
+                 [("approach", "grasp", "pregrasp", "all"), ("lift_off", "grasp", "clear", "others"),
+                  ("lift", "clear", "lift", "held")], "approach and lift")
     if why:
         return None, why
-    why = settle("place", "placed", [q["lift"]],
+    why = settle("place", "placed", [q["lift"]], library.seed(target.index, drop, grasp.name, "place", state),
                  [("retreat", "place", "retreat", "placed"), ("set_down", "place", "place_high", "others"),
                   ("lower", "place_high", "preplace", "held")], "placing move and retreat")
     if why:
@@ -199,15 +206,15 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
-        result = None
+        result, vias = None, library.vias(target.index, pick, drop, grasp.name, seg, state)
         if seg == "transfer":     # wider clearance when a path keeps it (ends in collision fail at once)
             scene.set_hand_padding(TRANSFER_PADDING_M)
             try:
-                result = plan_path(scene, qa, qb)
+                result = plan_path(scene, qa, qb, vias=vias)
             finally:
                 scene.set_hand_padding()
         if result is None or result.path is None:
-            result = plan_path(scene, qa, qb)
+            result = plan_path(scene, qa, qb, vias=vias)
         if result.path is None:
             return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
         paths[seg] = (result.method, result.path)
@@ -257,11 +264,15 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
         return ActionMotion(action, False, f"cell {action.place} is occupied")
     nominal = cell_pose(task, action.place, target.index, target.yaw)
     place = ObjectPose(target.index, (nominal.xyz[0], nominal.xyz[1], nominal.xyz[2] + RELEASE_HEIGHT_M), target.yaw)
+    state = state_from_positions(task, [p.xyz for p in poses]) or ""
     reasons = []
-    candidates = grasps_for(task, target.index)
+    # The grasps the library knows at this cell first (the one that worked there before), then the rest in order.
+    candidates = sorted(grasps_for(task, target.index),
+                        key=lambda g: not scene.library.knows(target.index, action.pick, g.name, state))
     for n, grasp in enumerate(candidates, 1):
         found, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
-                                   approach_for(task, action.pick), approach_for(task, action.place), home)
+                                   approach_for(task, action.pick), approach_for(task, action.place), home,
+                                   (action.pick, action.place), state)
         if found is None:
             reasons.append(reason)
             continue

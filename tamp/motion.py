@@ -1,4 +1,4 @@
-"""Collision-free joint-space paths: a direct edge when it is free, else OMPL's RRT-Connect.
+"""Collision-free joint-space paths: a direct edge when it is free, else a path found before, else OMPL's RRT-Connect.
 
 The Drake checker is OMPL's validity test; OMPL's simplifier shortcuts the
 path (a rope shortcut, then fewer vertices: on 27 shelf plans half the time of
@@ -23,7 +23,7 @@ _ompl_ready = False
 @dataclass
 class PathResult:
     path: list | None            # configurations, start and goal included
-    method: str                  # "direct" | "rrt_connect" | "failed"
+    method: str                  # "direct" | "library" | "rrt_connect" | "failed"
     reason: str = ""
     seconds: float = 0.0
 
@@ -73,8 +73,15 @@ def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad:
     return path
 
 
-def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S) -> PathResult:
-    """A path from `qa` to `qb` in the scene's current objects, or the reason there is none."""
+def _length(path) -> float:
+    return float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:])))
+
+
+def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=()) -> PathResult:
+    """A path from `qa` to `qb` in the scene's current objects, or the reason there is none.
+
+    `vias`: interior waypoints of paths found before between nearby ends (tamp.experience), shortest first, densely
+    checked, after the direct edge and before RRT-Connect."""
     import time
     t0 = time.perf_counter()
     qa, qb = np.asarray(qa, float), np.asarray(qb, float)
@@ -84,6 +91,10 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S) ->
         return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
     if scene.path_free_dense([qa, qb]):
         return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0)
+    # Shortest first (in joint space, through these ends): another state's path can be longer than needed here.
+    for path in sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length):
+        if scene.path_free_dense(path):
+            return PathResult(path, "library", seconds=time.perf_counter() - t0)
     for resolution in (RRT_STEP_RAD, EDGE_STEP_RAD, DENSE_STEP_RAD):
         path = _rrt_connect(scene, qa, qb, timeout_s, resolution)
         if path is None:

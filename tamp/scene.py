@@ -55,10 +55,13 @@ def cell_pose(task: str, cell: int, index: int, yaw: float = 0.0) -> ObjectPose:
     return ObjectPose(index, (x, y, z), yaw)
 
 
-def poses_for_state(task: str, state: str) -> list[ObjectPose]:
-    """Objects 0..3 at their nominal poses in the occupied cells of `state`, in cell order."""
+def poses_for_state(task: str, state: str, order=None) -> list[ObjectPose]:
+    """Objects 0..3 (or `order`'s, a permutation) at their nominal poses in the occupied cells of `state`, in
+    cell order."""
     get_task(task).check_state(state)
-    return [cell_pose(task, k, i) for i, k in enumerate(k for k, c in enumerate(state) if c == "1")]
+    cells = [k for k, c in enumerate(state) if c == "1"]
+    order = range(len(cells)) if order is None else order
+    return [cell_pose(task, k, int(i)) for i, k in zip(order, cells)]
 
 
 class PlanningScene:
@@ -66,9 +69,10 @@ class PlanningScene:
 
     Both arms are planned with the Panda's kinematics; `robot` sets the joint
     range every configuration keeps (its position limits less POSITION_MARGIN_RAD).
+    `library` holds what lowering found before in this world (tamp.experience): seeds, never answers.
     """
 
-    def __init__(self, task: str, robot: Robot = PANDA):
+    def __init__(self, task: str, robot: Robot = PANDA, use_library: bool = True):
         from pydrake.common import Parallelism
         from pydrake.planning import SceneGraphCollisionChecker
         from scenes.world import build_world
@@ -92,6 +96,9 @@ class PlanningScene:
         self.home = np.array(self.layout.rest_pose, float)
         if np.any(self.home < self.lower) or np.any(self.home > self.upper):
             raise ValueError(f"the {task} rest pose lies outside the {robot.name}'s joint range")
+        from tamp.experience import MotionLibrary, load_library
+        # What lowering found before (IK seeds, candidate paths); `use_library=False` plans from scratch.
+        self.library = load_library(task, robot) if use_library else MotionLibrary()
         self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
         self._held_up = None                    # the held object's up axis in the hand frame
 

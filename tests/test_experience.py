@@ -1,0 +1,75 @@
+"""The motion library: seeds and paths found before are starting points, never answers."""
+import numpy as np
+import pytest
+
+from scenes.robots import ROBOTS
+from scenes.rules import TASKS, get_task
+from tamp.experience import MotionLibrary, fingerprint, library_path, load_library, save_library
+from tamp.lower import lower_action
+from tamp.motion import plan_path
+from tamp.scene import PlanningScene, poses_for_state
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("robot", list(ROBOTS))
+def test_the_committed_libraries_were_built_from_todays_worlds(task, robot):
+    """A stale library is only slower, so nothing else would notice: rebuild with scripts/build_motion_library.py."""
+    path = library_path(task, robot)
+    assert path.exists(), f"{path.name} missing"
+    with np.load(path, allow_pickle=False) as data:
+        assert str(data["fingerprint"]) == fingerprint(task, ROBOTS[robot])
+    library = load_library(task, ROBOTS[robot])
+    assert library.seeds, "an up-to-date library with no seeds"
+
+
+def test_a_library_round_trips_and_one_from_another_world_is_not_used(tmp_path, monkeypatch):
+    import tamp.experience as experience
+    library = MotionLibrary()
+    library.record_seed((1, 4, "front", "grasp", "11110000"), np.arange(7.0))
+    library.record_path((1, 4, 6, "front", "transfer"), "11110000", [np.zeros(7), np.ones(7), 2 * np.ones(7)])
+    library.record_path((1, 4, 6, "front", "transfer"), "11101000", [np.zeros(7), 3 * np.ones(7), 2 * np.ones(7)])
+    monkeypatch.setattr(experience, "LIBRARY_DIR", tmp_path)
+    robot = ROBOTS["panda"]
+    save_library(library, experience.library_path("shelf_arrangement", "panda"), fingerprint("shelf_arrangement", robot))
+    back = load_library("shelf_arrangement", robot)
+    assert np.array_equal(back.seed(1, 4, "front", "grasp", "11110000")[0], np.arange(7.0))
+    assert back.seed(1, 4, "front", "grasp", "11101000") == []     # a seed serves its own state only
+    vias = back.vias(1, 4, 6, "front", "transfer", "11101000")
+    assert [v[0, 0] for v in vias] == [3.0, 1.0]          # the same state's path first
+    assert back.vias(1, 4, 6, "front", "to_home") == []
+    save_library(library, experience.library_path("shelf_arrangement", "panda"), "another world")
+    assert load_library("shelf_arrangement", robot).seeds == {}
+
+
+def test_a_stored_path_is_taken_only_when_it_is_free_in_the_actual_scene():
+    scene = PlanningScene("box_manipulation", use_library=False)
+    scene.set_objects(poses_for_state("box_manipulation", "110100100"))
+    qa, qb = scene.home.copy(), scene.home.copy()
+    qa[[0, 1, 3]], qb[[0, 1, 3]] = (-1.0, 1.0, -1.2), (1.0, 1.0, -1.2)     # low over the boxes, either side
+    assert scene.free(qa) and scene.free(qb) and not scene.path_free_dense([qa, qb])
+    into_the_table = scene.home.copy()
+    into_the_table[[1, 3]] = 1.4, -1.0                    # shoulder down, elbow open: the hand in the table
+    assert not scene.free(into_the_table)
+    refused = plan_path(scene, qa, qb, vias=[np.array([into_the_table])])
+    assert refused.path is not None and refused.method == "rrt_connect"
+    assert scene.path_free_dense(refused.path)
+    taken = plan_path(scene, qa, qb, vias=[np.array([into_the_table]), np.array([scene.home])])
+    assert taken.method == "library" and np.array_equal(taken.path[1], scene.home)
+
+
+def test_lowering_with_the_library_takes_its_path_and_checks_it_like_any_other():
+    """A shelf transition whose transfer needs more than a direct edge: the stored path is taken, densely free."""
+    task = "shelf_arrangement"
+    scene = PlanningScene(task)
+    rules = get_task(task)
+    keyed = {(k[1], k[2], k[4]): [s for s, _ in v] for k, v in scene.library.paths.items()}
+    state, action = next((s, a) for s in rules.states() for a in rules.legal_actions(s)
+                         if s in keyed.get((a.pick, a.place, "transfer"), []))
+    motion = lower_action(scene, poses_for_state(task, state), action, scene.home)
+    assert motion.ok, motion.reason
+    transfer = next(s for s in motion.segments if s[0] == "transfer")
+    stored = scene.library.vias(motion.object_index, action.pick, action.place, motion.grasp, "transfer", state)
+    assert transfer[1] == "library"
+    assert any(np.array_equal(np.asarray(transfer[2][1:-1]), via) for via in stored)
+    fresh = lower_action(PlanningScene(task, use_library=False), poses_for_state(task, state), action, scene.home)
+    assert fresh.ok and next(s for s in fresh.segments if s[0] == "transfer")[1] == "rrt_connect"
