@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from core.files import atomic_write
 from scenes.robots import DEFAULT_ROBOT, get_robot
 from scenes.rules import Action, get_task
 from tamp.episode import FixedSequence, run_episode
-from tamp.export import csv_rows, ros_texts, start_times, trajectory_document, write_ros, write_trajectory
+from tamp.export import trajectory_document, write_ros, write_trajectory
 from tamp.lower import ActionMotion, lower_action
 from tamp.scene import PlanningScene, cell_pose, poses_for_state
 from tamp.simulate import Faults, Simulation, placement_error_m
@@ -145,10 +144,6 @@ class Executor:
         self.result.timings.update({"setup_s": time.perf_counter() - t0, "lowering_s": 0.0, "simulation_s": 0.0})
         self.q_start = self.scene.home
         self.executed: list = []             # the motions simulated, in order (what the export holds)
-        # Each executed motion's CSV rows and ROS 2 files, made on a writer thread while its physics runs (which
-        # releases the GIL): ~0.1-0.3 s an action that finish() no longer spends.
-        self._writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="export") if self.out_dir else None
-        self._prepared: list = []
         self.state: str | None = start_state
 
     def step(self, action: Action, slip: bool = False, home: bool = True) -> dict:
@@ -170,20 +165,12 @@ class Executor:
             self.log(f"action {n} {action}: motion failed: {motion.reason}")
             return {"action": action.as_dict(), "success": False, "state": self.state, "expected_state": want,
                     "reason": f"motion: {motion.reason}", "placement_error_m": None, "lowered": False}
-        if self._writer is not None:            # the index and start it will have in the export
-            n_done, start = len(self.executed), start_times(self.executed + [motion])[-1]
-            robot = self.scene.robot
-            self._prepared.append(self._writer.submit(
-                lambda: (csv_rows(motion, n_done, start), ros_texts(motion, robot))))
         t0 = time.perf_counter()
         saved = self.faults.open_early_s
         if slip:
             self.faults.open_early_s = SLIP_OPEN_AFTER_S
         try:
             outcome = self.sim.run(motion.trajectory)
-        except BaseException:
-            del self._prepared[len(self.executed):]          # it will not be executed, so not exported
-            raise
         finally:
             self.faults.open_early_s = saved
         r.timings["simulation_s"] += time.perf_counter() - t0
@@ -235,15 +222,10 @@ class Executor:
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             robot = self.scene.robot
-            t0 = time.perf_counter()
-            prepared = [job.result() for job in self._prepared]
-            self._writer.shutdown()
             json_path, csv_path = write_trajectory(self.out_dir / "trajectory.json",
-                                                   trajectory_document(self.task, self.executed, robot),
-                                                   self.executed, [rows for rows, _ in prepared])
+                                                   trajectory_document(self.task, self.executed, robot))
             r.trajectory_file, r.trajectory_csv = str(json_path), str(csv_path)
-            r.ros_files = write_ros(self.out_dir, self.executed, robot, [texts for _, texts in prepared])
-            r.timings["export_s"] = time.perf_counter() - t0
+            r.ros_files = write_ros(self.out_dir, self.executed, robot)
             if self.meshcat is not None:
                 t0 = time.perf_counter()
                 atomic_write(self.out_dir / "replay.html", self.meshcat.StaticHtml().encode())

@@ -47,14 +47,14 @@ def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
 
     `motions`: the lowered actions (tamp.lower.ActionMotion) in execution order, each starting where the
     previous one ended."""
-    per_action, first, starts = [], 0, start_times(motions)
+    per_action, offset, first = [], 0.0, 0
     t, q, v, a, g = [], [], [], [], []
-    for n, (motion, offset) in enumerate(zip(motions, starts)):
+    for n, motion in enumerate(motions):
         traj: Trajectory = motion.trajectory
-        parts = action_samples(motion, n, offset)
-        count = len(parts[0])
-        for kept, part in zip((t, q, v, a, g), parts):
-            kept.append(part)
+        skip = 0 if n == 0 else 1          # each action starts where the previous ended
+        count = len(traj.t) - skip
+        t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:]); a.append(traj.a[skip:])
+        g.append(traj.gripper[skip:])
         per_action.append({
             "pick": motion.action.pick, "place": motion.action.place,
             "t_start": round(offset, 6), "t_end": round(offset + traj.duration, 6),
@@ -66,7 +66,7 @@ def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
             "ros2": f"ros2/{ros_file_stem(n)}.yaml",
         })
         first += count
-    total = starts[-1] + motions[-1].trajectory.duration if motions else 0.0
+        offset += traj.duration
     cat = (lambda parts, width: np.concatenate(parts) if parts else np.zeros((0, width)))
     return {
         "format": FORMAT,
@@ -79,42 +79,14 @@ def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
                   "gripper": "m per finger (0.04 open, 0.0 squeeze)"},
         "frame": f"{robot.name}_link0 (x forward, z up); TCP = hand + 0.1034 m along its z",
         "sample_dt": SAMPLE_DT,
-        "duration_s": round(total, 6),
+        "duration_s": round(offset, 6),
         "actions": per_action,
-        "t": cat(t, 1).ravel().tolist() if t else [],
-        "q": cat(q, 7).tolist(),
-        "v": cat(v, 7).tolist(),
-        "a": cat(a, 7).tolist(),
-        "gripper": cat(g, 1).ravel().tolist() if g else [],
+        "t": np.round(cat(t, 1).ravel(), 6).tolist() if t else [],
+        "q": np.round(cat(q, 7), 9).tolist(),
+        "v": np.round(cat(v, 7), 6).tolist(),
+        "a": np.round(cat(a, 7), 6).tolist(),
+        "gripper": np.round(cat(g, 1).ravel(), 6).tolist() if g else [],
     }
-
-
-def start_times(motions: list) -> list[float]:
-    """Each action's start in the sequence: the durations before it, summed in order."""
-    out, offset = [], 0.0
-    for motion in motions:
-        out.append(offset)
-        offset += motion.trajectory.duration
-    return out
-
-
-def action_samples(motion, n: int, offset: float) -> tuple:
-    """Action `n`'s samples as the export holds them: t from `offset` (the actions before it), rounded as
-    written; each action after the first without its first sample (the previous one's last)."""
-    traj: Trajectory = motion.trajectory
-    skip = 0 if n == 0 else 1
-    return (np.round(traj.t[skip:] + offset, 6), np.round(traj.q[skip:], 9), np.round(traj.v[skip:], 6),
-            np.round(traj.a[skip:], 6), np.round(traj.gripper[skip:], 6))
-
-
-def csv_rows(motion, n: int, offset: float) -> str:
-    """Action `n`'s rows of trajectory.csv (what write_trajectory writes for it)."""
-    t, q, v, a, g = (x.tolist() for x in action_samples(motion, n, offset))
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
-    for i, ti in enumerate(t):
-        writer.writerow([ti, *q[i], *v[i], *a[i], g[i], n])
-    return buffer.getvalue()
 
 
 def ros_file_stem(index: int) -> str:
@@ -176,43 +148,38 @@ def ros_steps(motion, robot: Robot = PANDA, dt: float = ROS_SAMPLE_DT) -> dict:
             "point_spacing_s": dt, "steps": steps}
 
 
-def write_trajectory(path: Path, document: dict, motions: list, rows: list | None = None) -> tuple[Path, Path]:
-    """`path` (JSON) and the same samples as CSV beside it (one row a sample, the action's index).
-
-    `rows`: each motion's csv_rows, if already made (tamp.execute makes them while the physics runs)."""
+def write_trajectory(path: Path, document: dict) -> tuple[Path, Path]:
+    """`path` (JSON) and the same samples as CSV beside it (one row a sample, the action's index)."""
     path = Path(path)
     atomic_write(path, json.dumps(document).encode())
-    if rows is None:
-        rows = [csv_rows(m, n, start) for n, (m, start) in enumerate(zip(motions, start_times(motions)))]
+    action_of = np.zeros(len(document["t"]), int)
+    for k, a in enumerate(document["actions"]):
+        action_of[a["samples"][0]:a["samples"][1]] = k
     buffer = io.StringIO()
+    writer = csv.writer(buffer)
     names = document["joint_names"]
-    csv.writer(buffer).writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names],
-                                 *[f"a_{j}" for j in names], "gripper", "action"])
+    writer.writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names], *[f"a_{j}" for j in names],
+                     "gripper", "action"])
+    for i, t in enumerate(document["t"]):
+        writer.writerow([t, *document["q"][i], *document["v"][i], *document["a"][i], document["gripper"][i],
+                         int(action_of[i])])
     csv_path = path.with_suffix(".csv")
-    atomic_write(csv_path, (buffer.getvalue() + "".join(rows)).encode())
+    atomic_write(csv_path, buffer.getvalue().encode())
     return path, csv_path
 
 
-def ros_texts(motion, robot: Robot = PANDA) -> tuple[bytes, bytes]:
-    """One action's ROS 2 steps as the YAML and the JSON write_ros writes."""
-    doc = ros_steps(motion, robot)
-    return yaml_text(doc).encode(), json.dumps(doc).encode()
-
-
-def write_ros(folder: Path, motions: list, robot: Robot = PANDA, texts: list | None = None) -> list[str]:
-    """FOLDER/ros2/action_NN.yaml and .json for each motion; the names written, relative to `folder`.
-
-    `texts`: each motion's ros_texts, if already made (tamp.execute makes them while the physics runs)."""
+def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
+    """FOLDER/ros2/action_NN.yaml and .json for each motion; the names written, relative to `folder`."""
     folder = Path(folder)
     (folder / "ros2").mkdir(parents=True, exist_ok=True)
     for old in (folder / "ros2").glob("action_*.*"):      # an earlier try's, in this folder of ours
         old.unlink()
     names = []
     for n, motion in enumerate(motions):
-        yaml_bytes, json_bytes = texts[n] if texts is not None else ros_texts(motion, robot)
+        doc = ros_steps(motion, robot)
         stem = f"ros2/{ros_file_stem(n)}"
-        atomic_write(folder / f"{stem}.yaml", yaml_bytes)
-        atomic_write(folder / f"{stem}.json", json_bytes)
+        atomic_write(folder / f"{stem}.yaml", yaml_text(doc).encode())
+        atomic_write(folder / f"{stem}.json", json.dumps(doc).encode())
         names += [f"{stem}.yaml", f"{stem}.json"]
     return names
 

@@ -172,24 +172,6 @@ def test_trajectory_export_is_documented_json_and_csv(executions):
     assert set(manifest["files"]) >= {"trajectory.json", "trajectory.csv", *result.ros_files}
 
 
-def test_the_files_made_while_the_physics_runs_equal_those_made_after_it(tmp_path):
-    """Two actions (the second's samples start at the first's end): the writer thread's CSV rows and ROS 2 files
-    are byte for byte what the export writes from the finished motions."""
-    from tamp.export import trajectory_document, write_ros, write_trajectory
-    task, state = "box_stacking", "111100000"
-    rules = get_task(task)
-    first = rules.legal_actions(state)[0]
-    second = rules.legal_actions(rules.apply(state, first))[0]
-    result = execute(task, state, [first, second], tmp_path / "run", html=False, log=lambda _: None)
-    assert result.success and len(result.motions) == 2
-    again = tmp_path / "again"
-    write_trajectory(again / "trajectory.json", trajectory_document(task, result.motions), result.motions)
-    names = write_ros(again, result.motions)
-    assert names == result.ros_files
-    for name in ["trajectory.json", "trajectory.csv", *names]:
-        assert (tmp_path / "run" / name).read_bytes() == (again / name).read_bytes(), name
-
-
 def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
     result, folder = executions["box_manipulation"]
     html = folder / "replay.html"
