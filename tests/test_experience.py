@@ -17,7 +17,8 @@ def test_the_committed_libraries_were_built_from_todays_worlds(task, robot):
     path = library_path(task, robot)
     assert path.exists(), f"{path.name} missing"
     with np.load(path, allow_pickle=False) as data:
-        assert str(data["fingerprint"]) == fingerprint(task, ROBOTS[robot])
+        assert str(data["fingerprint"]) == fingerprint(task, ROBOTS[robot]), \
+            f"{path.name} was built for another world: .venv/bin/python scripts/build_motion_library.py --shuffled 640"
     library = load_library(task, ROBOTS[robot])
     assert library.seeds, "an up-to-date library with no seeds"
 
