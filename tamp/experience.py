@@ -14,8 +14,10 @@ it was built from; a library whose fingerprint differs from the current world's 
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
+import json
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,13 +40,28 @@ def fingerprint(task: str, robot) -> str:
     from tamp import grasps, scene
     from tamp.grasps import grasps_for
     layout = get_layout(task)
-    parts = [repr(layout), repr((robot.name, robot.q_min, robot.q_max)),
-             repr([scene.PADDING_M, scene.FINGER_PADDING_M, scene.TRANSFER_PADDING_M, scene.IK_DISTANCE_M,
-                   scene.CARRY_TILT_MAX_DEG, grasps.TOP_APPROACH_M, grasps.FRONT_APPROACH_M,
-                   grasps.SUPPORT_CLEAR_M, grasps.RELEASE_HEIGHT_M])]
-    for index in range(len(layout.objects)):
-        parts += [f"{g.name}:{np.round(g.X_OT.GetAsMatrix34(), 9).tolist()}" for g in grasps_for(task, index)]
-    return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:16]
+    world = {"layout": dataclasses.asdict(layout), "robot": [robot.name, robot.q_min, robot.q_max],
+             "clearances": [scene.PADDING_M, scene.FINGER_PADDING_M, scene.TRANSFER_PADDING_M, scene.IK_DISTANCE_M,
+                            scene.CARRY_TILT_MAX_DEG, grasps.TOP_APPROACH_M, grasps.FRONT_APPROACH_M,
+                            grasps.SUPPORT_CLEAR_M, grasps.RELEASE_HEIGHT_M],
+             "grasps": [[g.name, g.X_OT.GetAsMatrix34()] for index in range(len(layout.objects))
+                        for g in grasps_for(task, index)]}
+    text = json.dumps(_plain(world), sort_keys=True)      # numbers rounded: the same on every numpy and platform
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return round(float(value), 9)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
 
 
 @dataclass
