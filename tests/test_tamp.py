@@ -179,11 +179,18 @@ def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     assert chromium, "Debian's chromium is needed for this test: bash scripts/setup.sh test installs it"
     shot = tmp_path / "shot.png"
-    subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
-                    "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
-                    "--disable-sync", "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
-                    "--window-size=800,600", "--virtual-time-budget=15000", f"--screenshot={shot}",
-                    html.as_uri()], capture_output=True, timeout=300)
+    for attempt in (1, 2):      # a clean-clone CI run once saw headless Chromium hang (it draws in ~10 s): one retry
+        try:
+            subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--use-gl=swiftshader",
+                            "--enable-unsafe-swiftshader", "--disable-background-networking",
+                            "--disable-component-update", "--disable-sync", "--no-first-run",
+                            f"--user-data-dir={tmp_path / f'profile{attempt}'}", "--window-size=800,600",
+                            "--virtual-time-budget=15000", f"--screenshot={shot}", html.as_uri()],
+                           capture_output=True, timeout=150)
+            break
+        except subprocess.TimeoutExpired:
+            if attempt == 2:
+                raise
     from PIL import Image
     rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     # Meshcat's empty page is grey; the table top is brown and the boxes are saturated colours.
