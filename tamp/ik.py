@@ -35,9 +35,11 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
     seeds = [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(random_restarts))]
     distance_context = None
     for seed in seeds:
-        q = _solve(scene, X_WT, seed, None, quick=True) if quick_first else None
-        if q is None or (collision and not scene.free(q)):
-            q = _solve(scene, X_WT, seed, None)
+        if quick_first:
+            q = _solve(scene, X_WT, seed, None, quick=True)
+            if q is not None and (not collision or scene.free(q)):
+                return q
+        q = _solve(scene, X_WT, seed, None)
         if q is not None and (not collision or scene.free(q)):
             return q
         if collision and q is not None:
