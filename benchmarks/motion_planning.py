@@ -42,8 +42,7 @@ def noisy(pose: ObjectPose, rng, planar_m: float, yaw_rad: float) -> ObjectPose:
 
 
 def directed_transitions(task: str) -> list:
-    rules = get_task(task)
-    return [(s, a) for s in rules.states() for a in rules.legal_actions(s)]
+    return get_task(task).legal_moves()
 
 
 def main() -> int:

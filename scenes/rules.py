@@ -74,6 +74,10 @@ class TaskRules:
         free = [k for k, c in enumerate(state) if c == "0"]
         return [Action(a, b) for a in occupied for b in free if self._move_allowed(state, a, b)]
 
+    def legal_moves(self) -> list[tuple[str, Action]]:
+        """Every legal directed transition: (state, action) for each state and each action legal in it."""
+        return [(s, a) for s in self.states() for a in self.legal_actions(s)]
+
     def why_illegal(self, state: str, action: Action) -> str:
         """The rule `action` breaks in `state`, in words; "" when it is legal."""
         self.check_state(state)

@@ -40,7 +40,7 @@ def build(task: str, robot_name: str, shuffled: int, seed: int) -> tuple[MotionL
     robot = get_robot(robot_name)
     scene = PlanningScene(task, robot, use_library=False)
     rules = get_task(task)
-    cases = [(s, a, None) for s in rules.states() for a in rules.legal_actions(s)]
+    cases = [(s, a, None) for s, a in rules.legal_moves()]
     rng = np.random.default_rng(seed)
     for k in rng.choice(len(cases), size=shuffled, replace=True) if shuffled else []:
         state, action, _ = cases[k]

@@ -64,8 +64,7 @@ def test_lowering_with_the_library_takes_its_path_and_checks_it_like_any_other()
     scene = PlanningScene(task)
     rules = get_task(task)
     keyed = {(k[1], k[2], k[4]): [s for s, _ in v] for k, v in scene.library.paths.items()}
-    state, action = next((s, a) for s in rules.states() for a in rules.legal_actions(s)
-                         if s in keyed.get((a.pick, a.place, "transfer"), []))
+    state, action = next((s, a) for s, a in rules.legal_moves() if s in keyed.get((a.pick, a.place, "transfer"), []))
     motion = lower_action(scene, poses_for_state(task, state), action, scene.home)
     assert motion.ok, motion.reason
     transfer = next(s for s in motion.segments if s[0] == "transfer")

@@ -11,6 +11,8 @@ def test_counts(task, states, transitions):
     assert len(rules.states()) == states
     assert len(set(rules.states())) == states
     assert len(rules.transitions()) == transitions
+    moves = rules.legal_moves()         # every move can be undone: two directed moves an unordered transition
+    assert len(moves) == 2 * transitions and all(rules.is_legal(s, a) for s, a in moves)
 
 
 def test_box_manipulation_moves_only_to_empty_4_neighbours():
