@@ -53,6 +53,7 @@ class World:
     plant: object
     scene_graph: object
     panda: object                                   # ModelInstanceIndex
+    held: list                                      # planning only: each object's held copy under the hand
     objects: list = field(default_factory=list)     # bodies of the task objects, layout order
     distractors: list = field(default_factory=list)
     clutter: list = field(default_factory=list)
@@ -96,16 +97,46 @@ def contact_properties(kind: str, sim_friction: float | None):
     return props
 
 
-def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = "",
-                     sim_friction: float | None = None):
-    from pydrake.geometry import Mesh
-    from pydrake.math import RigidTransform
+def _object_body(plant, instance, spec: ObjectSpec, prefix: str = ""):
     from pydrake.multibody.tree import SpatialInertia, UnitInertia
     # A solid cylinder-ish inertia is close enough for every kind at this scale.
     r = max(spec.size[0], 0.02)
     h = spec.size[-1] if len(spec.size) > 1 else 2 * r
-    body = plant.AddRigidBody(prefix + spec.name, instance, SpatialInertia(
+    return plant.AddRigidBody(prefix + spec.name, instance, SpatialInertia(
         spec.mass, [0, 0, h / 2], UnitInertia.SolidCylinder(r, h, [0, 0, 1]).ShiftFromCenterOfMass([0, 0, -h / 2])))
+
+
+def _add_planning_object(plant, instance, spec: ObjectSpec, prefix: str = ""):
+    """A free body with the planner's collision primitives (analytic feet) and nothing to draw: the checker
+    then moves an object by its position in q instead of adding its shapes anew (milliseconds each)."""
+    body = _object_body(plant, instance, spec, prefix)
+    for n, part in enumerate(shape_parts(spec, analytic_feet=True)):
+        if part.collision:
+            plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{prefix}{spec.name}_c{n}",
+                                            contact_properties("compliant", None))
+    return body
+
+
+# A held copy not in use hangs this far from the hand (in the hand's frame), past every piece of scenery.
+HELD_AWAY_M = 100.0
+
+
+def _add_held_copy(plant, instance, spec: ObjectSpec, hand):
+    """The planner's copy of an object as the hand carries it: a body on a free joint under the hand, placed by
+    the grasp (its position in q), so that carrying an object adds no shapes to the checker."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.tree import QuaternionFloatingJoint
+    body = _add_planning_object(plant, instance, spec, "held_")
+    joint = plant.AddJoint(QuaternionFloatingJoint(f"held_{spec.name}", hand.body_frame(), body.body_frame()))
+    joint.SetDefaultPose(RigidTransform([0.0, 0.0, HELD_AWAY_M]))
+    return body
+
+
+def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = "",
+                     sim_friction: float | None = None):
+    from pydrake.geometry import Mesh
+    from pydrake.math import RigidTransform
+    body = _object_body(plant, instance, spec, prefix)
     merged = merged_visual(spec)
     if merged is not None:
         plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(merged)), f"{spec.name}_v", spec.color)
@@ -267,8 +298,9 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     """Build the task's diagram (a pydrake RobotDiagram).
 
     `robot`: "free" — the Panda with jointed fingers, no actuators (rendering);
-    "planning" — fingers welded open, 7 DoF (IK, collision checking; objects
-    are then added to the checker as shapes, so pass `objects=False`);
+    "planning" — fingers welded open, 7 DoF (IK, collision checking); its
+    objects are free bodies with the planner's collision primitives only,
+    and each has a held copy on a free joint under the hand (`World.held`);
     "simulated" — PD-actuated joints and fingers, hydroelastic contact on
     objects and finger pads, a discrete plant (SAP, `time_step` defaults to
     the layout's `sim_time_step_s`); its input port `plant_<panda instance>_desired_state` takes [q; v]
@@ -311,8 +343,14 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     object_bodies = []
     if objects:
         objects_instance = plant.AddModelInstance("objects")
-        object_bodies = [_add_free_object(plant, objects_instance, spec, True, sim_friction=sim_friction)
+        object_bodies = [_add_planning_object(plant, objects_instance, spec) if robot == "planning" else
+                         _add_free_object(plant, objects_instance, spec, True, sim_friction=sim_friction)
                          for spec in layout.objects]
+    held_bodies = []
+    if robot == "planning":
+        hand = plant.GetBodyByName("panda_hand", panda)
+        held_instance = plant.AddModelInstance("held")
+        held_bodies = [_add_held_copy(plant, held_instance, spec, hand) for spec in layout.objects]
     distractor_bodies = []
     if distractors and layout.distractors:
         inst = plant.AddModelInstance("distractors")
@@ -345,5 +383,5 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     q0[7:] = FINGER_OPEN
     plant.SetDefaultPositions(panda, q0)
     diagram = robot_builder.Build()
-    return World(task, layout, diagram, plant, scene_graph, panda, object_bodies, distractor_bodies,
+    return World(task, layout, diagram, plant, scene_graph, panda, held_bodies, object_bodies, distractor_bodies,
                  clutter_bodies, appearance, renderers)

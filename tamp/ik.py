@@ -54,8 +54,8 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = Fal
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
     from pydrake.solvers import NloptSolver, Solve, SolverOptions
-    plant, hand = scene.plant, scene.hand
-    ik = InverseKinematics(plant, scene.checker.plant_context(), with_joint_limits=False)
+    plant, hand = scene.arm_plant, scene.arm_hand
+    ik = InverseKinematics(plant, scene.arm_context, with_joint_limits=False)
     ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
     p = X_WT.translation()
     tol = np.full(3, POSITION_TOL_M)
@@ -65,7 +65,7 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = Fal
                                 ORIENTATION_TOL_RAD)
     if distance_context is not None:
         ik.prog().AddConstraint(MinimumDistanceLowerBoundConstraint(scene.checker, IK_DISTANCE_M, distance_context),
-                                ik.q())
+                                scene.full_variables(ik.prog(), ik.q()))
     seed = np.asarray(seed, float)
     ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
     ik.prog().SetInitialGuess(ik.q(), seed)

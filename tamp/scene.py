@@ -1,8 +1,9 @@
 """The planning model of one task: the 7-DoF Panda, the fixed scenery, and a collision checker.
 
-Objects are not bodies of the planning plant: they are shapes added to the
-checker where they stand (on the world frame) or where they are held (on the
-hand), so one checker serves every state of the task.  `ObjectPose` lists are
+Objects are free bodies of the planning plant, placed by their part of the
+checker's configuration, and so is what the hand holds (each object's held
+copy hangs under the hand on a free joint), so one checker serves every state
+of the task and nothing is added to it per query.  `ObjectPose` lists are
 plain data shared with the simulation, which reads them back after each action.
 """
 from __future__ import annotations
@@ -64,9 +65,19 @@ def poses_for_state(task: str, state: str, order=None) -> list[ObjectPose]:
     return [cell_pose(task, k, int(i)) for i, k in zip(order, cells)]
 
 
+# Where an object absent from a check stands (held, or not in the state): far below the floor, out of every reach.
+AWAY_M = (0.0, 0.0, -10.0)
+
+
 class PlanningScene:
     """Planning plant + SceneGraphCollisionChecker for one task and arm; objects set per query.
 
+    The objects are free bodies of the planning plant, so setting where they stand changes only the
+    environment's part of each checked configuration (adding a shape to the checker costs ~1.1 ms a primitive,
+    copied into every context); with nothing to copy, the checker keeps one context a core and checks an
+    edge's configurations on all of them. What the hand holds is that object's held copy, a body on a free joint
+    under the hand, placed by the grasp the same way.
+    Configurations here are the arm's 7 joints; `full(q)` is the checker's whole q.
     Both arms are planned with the Panda's kinematics; `robot` sets the joint
     range every configuration keeps (its position limits less POSITION_MARGIN_RAD).
     `library` holds what lowering found before in this world (tamp.experience): seeds, never answers.
@@ -74,75 +85,90 @@ class PlanningScene:
 
     def __init__(self, task: str, robot: Robot = PANDA, use_library: bool = True):
         from pydrake.common import Parallelism
+        from pydrake.math import RigidTransform
         from pydrake.planning import SceneGraphCollisionChecker
-        from scenes.world import build_world
+        from scenes.world import HELD_AWAY_M, build_world
         self.task = task
         self.layout = get_layout(task)
-        self.world = build_world(task, light_rig_count=0, clutter=False, distractors=False,
-                                 robot="planning", objects=False)
+        self.world = build_world(task, light_rig_count=0, clutter=False, distractors=False, robot="planning")
         self.plant = self.world.plant
+        # The held copies count as the robot (they move with it); their joints are not planned, only placed.
         self.checker = SceneGraphCollisionChecker(
-            model=self.world.diagram, robot_model_instances=[self.world.panda],
+            model=self.world.diagram, robot_model_instances=[self.world.panda, self.world.held[0].model_instance()],
             edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0,
-            # One context: every check here runs on one thread, and each added shape is copied into every context.
-            implicit_context_parallelism=Parallelism(False))
+            implicit_context_parallelism=Parallelism.Max())
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
         for finger in ("panda_leftfinger", "panda_rightfinger"):
             self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(
                 self.plant.GetBodyByName(finger, self.world.panda).index(), FINGER_PADDING_M)
+        # A held copy collides with what a shape on the hand would: not the hand, nor what the hand may touch
+        # (the SRDF's pairs), nor the other copies (all hang at one spot far away).
+        arm_bodies = [self.plant.get_body(b) for b in self.plant.GetBodyIndices(self.world.panda)]
+        for k, copy in enumerate(self.world.held):
+            for body in [b for b in arm_bodies if self.checker.IsCollisionFilteredBetween(self.hand, b)] + \
+                    [self.hand] + self.world.held[k + 1:]:
+                self.checker.SetCollisionFilteredBetween(copy, body, True)
+        self._held_joints = [self.plant.GetJointByName(copy.name()) for copy in self.world.held]
+        self._arm = self.plant.GetPositionsFromArray(
+            self.world.panda, np.arange(self.plant.num_positions(), dtype=float)).astype(int)
+        self._placing = self.plant.CreateDefaultContext()      # where each object stands: its q is read back
+        self._X_away = RigidTransform(list(AWAY_M))
+        self._X_held_away = RigidTransform([0.0, 0.0, HELD_AWAY_M])
+        self._X_HT = RigidTransform(TCP_IN_HAND)
         self.robot = robot
-        self.lower = np.maximum(self.plant.GetPositionLowerLimits(), np.add(robot.q_min, POSITION_MARGIN_RAD))
-        self.upper = np.minimum(self.plant.GetPositionUpperLimits(), np.subtract(robot.q_max, POSITION_MARGIN_RAD))
+        self.lower = np.maximum(self.plant.GetPositionLowerLimits()[self._arm], np.add(robot.q_min, POSITION_MARGIN_RAD))
+        self.upper = np.minimum(self.plant.GetPositionUpperLimits()[self._arm], np.subtract(robot.q_max, POSITION_MARGIN_RAD))
         self.home = np.array(self.layout.rest_pose, float)
         if np.any(self.home < self.lower) or np.any(self.home > self.upper):
             raise ValueError(f"the {task} rest pose lies outside the {robot.name}'s joint range")
         from tamp.experience import MotionLibrary, load_library
         # What lowering found before (IK seeds, candidate paths); `use_library=False` plans from scratch.
         self.library = load_library(task, robot) if use_library else MotionLibrary()
-        self._groups: dict[str, tuple] = {}     # checker shape group -> what it holds
+        self._held: tuple | None = None         # what the hand holds (index, X_HO as a hashable key)
         self._held_up = None                    # the held object's up axis in the hand frame
+        self._standing: dict[int, ObjectPose] | None = None
+        self.set_objects([])
+        # IK and the TCP's pose on the arm alone (7 positions, not the checker's objects' too).
+        self.arm_plant, self.arm_hand = _arm_plant()
+        self.arm_context = self.arm_plant.CreateDefaultContext()
 
     # --- what stands where -------------------------------------------------
     def set_objects(self, poses: list[ObjectPose], held: tuple[int, object] | None = None) -> None:
         """Environment = `poses` (objects standing); `held` = (index, X_HO) carried by the hand.
 
-        Only the groups that change are re-added: adding a shape updates every
-        checker context and costs milliseconds.
+        Standing objects move by their q (free); the held object's shapes are re-added only when it changes.
         """
-        from scenes.shapes import shape_parts
+        standing = {p.index: p for p in poses}
+        key = None if held is None else (held[0], tuple(np.round(held[1].GetAsMatrix34().ravel(), 9)))
+        if standing != self._standing or key != self._held:
+            for index, body in enumerate(self.world.objects):
+                pose = standing.get(index)
+                self.plant.SetFreeBodyPose(self._placing, body, self._X_away if pose is None else pose.transform())
+            for index, joint in enumerate(self._held_joints):
+                joint.SetPose(self._placing, held[1] if key is not None and index == held[0] else self._X_held_away)
+            self._q_env = self.plant.GetPositions(self._placing)
+            self._standing, self._held = standing, key
         self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
-        wanted = {f"object{p.index}": ("stand", p) for p in poses}
-        if held is not None:
-            wanted["held"] = ("held", held[0], tuple(np.round(held[1].GetAsMatrix34().ravel(), 9)))
-        for group in [g for g in self._groups if self._groups[g] != wanted.get(g)]:
-            self.checker.RemoveAllAddedCollisionShapes(group)
-            del self._groups[group]
-        for group, key in wanted.items():
-            if group in self._groups:
-                continue
-            if key[0] == "stand":
-                pose = key[1]
-                X_WO = pose.transform()
-                for part in shape_parts(self.layout.objects[pose.index], analytic_feet=True):
-                    if part.collision:
-                        self.checker.AddCollisionShapeToFrame(group, self.plant.world_frame(), part.shape,
-                                                              X_WO @ part.X_BG)
-            else:
-                index, X_HO = held
-                for part in shape_parts(self.layout.objects[index], analytic_feet=True):
-                    if part.collision:
-                        self.checker.AddCollisionShapeToBody(group, self.hand, part.shape, X_HO @ part.X_BG)
-            self._groups[group] = key
+
+    def full(self, q) -> np.ndarray:
+        """The checker's configuration: the arm at `q`, the objects where set_objects put them."""
+        x = self._q_env.copy()
+        x[self._arm] = q
+        return x
 
     def set_hand_padding(self, padding_m: float = PADDING_M) -> None:
         """Clearance the hand (and a held object) keeps from the environment in every check."""
-        self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(self.hand.index(), padding_m)
+        for body in [self.hand, *self.world.held]:
+            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
         """Collision-free, and a held object upright within CARRY_TILT_MAX_DEG."""
         q = np.asarray(q, float)
-        return self.upright(q) and bool(self.checker.CheckConfigCollisionFree(q))
+        return self.upright(q) and self.collision_free(q)
+
+    def collision_free(self, q) -> bool:
+        return bool(self.checker.CheckConfigCollisionFree(self.full(q)))
 
     def upright(self, q) -> bool:
         if self._held_up is None:
@@ -154,37 +180,67 @@ class PlanningScene:
         """Every segment sampled so that no joint moves more than `step` rad between samples, endpoints included,
         and a held object's tilt tested every 4 steps (it changes slowly).
 
-        A segment longer than `step` goes to Drake's edge check, which stops at the first collision (its step is
-        the L2 joint distance, so each segment gets the one that makes its samples `step` apart in the joint that
-        moves most); a path already sampled that finely (a spline's dense samples) has each configuration
-        checked once, instead of every one twice as the end of one edge and the start of the next."""
+        A segment longer than `step` goes to Drake's edge check, on every core (its step is the L2 joint
+        distance, so each segment gets the one that makes its samples `step` apart in the joint that moves most);
+        a run of a path already sampled that finely (a spline's dense samples) is checked as one batch, each
+        configuration once, instead of every one twice as the end of one edge and the start of the next."""
+        from pydrake.common import Parallelism
         path = [np.asarray(q, float) for q in path]
         if len(path) == 1:
             return self.free(path[0])
         if self._held_up is not None and not all(self.upright(q) for q in _spaced(path, 4 * step)):
             return False
+        everywhere = Parallelism.Max()
+        batch = [self.full(path[0])]            # configurations not yet checked, in path order
+
+        def batch_free() -> bool:
+            free = all(self.checker.CheckConfigsCollisionFree(batch, everywhere)) if batch else True
+            batch.clear()
+            return free
+
         try:
-            for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
+            for qa, qb in zip(path[:-1], path[1:]):
                 largest = float(np.max(np.abs(qb - qa)))
-                if largest <= step:         # the start is checked here once; every later qa was the last qb
-                    if (k == 0 and not self.checker.CheckConfigCollisionFree(qa)) or \
-                            not self.checker.CheckConfigCollisionFree(qb):
-                        return False
+                if largest <= step:
+                    batch.append(self.full(qb))
                     continue
-                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest)
-                if not self.checker.CheckEdgeCollisionFree(qa, qb):
+                if not batch_free():
                     return False
-            return True
+                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest)
+                if not self.checker.CheckEdgeCollisionFreeParallel(self.full(qa), self.full(qb), everywhere):
+                    return False
+            return batch_free()
         finally:
             self.checker.set_edge_step_size(EDGE_STEP_RAD)
 
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):
         """X_W(tcp): the hand frame moved to the centre of the finger pads."""
-        from pydrake.math import RigidTransform
-        context = self.checker.plant_context()
-        self.plant.SetPositions(context, np.asarray(q, float))
-        return self.plant.EvalBodyPoseInWorld(context, self.hand) @ RigidTransform(TCP_IN_HAND)
+        self.arm_plant.SetPositions(self.arm_context, np.asarray(q, float))
+        return self.arm_plant.EvalBodyPoseInWorld(self.arm_context, self.arm_hand) @ self._X_HT
+
+    def full_variables(self, prog, q_vars) -> np.ndarray:
+        """The checker's q as variables of `prog`: the arm's `q_vars`, and the objects' held where they stand
+        (for a constraint on the checker, such as a minimum distance)."""
+        env = np.setdiff1d(np.arange(len(self._q_env)), self._arm)
+        fixed = prog.NewContinuousVariables(len(env), "objects")
+        prog.AddBoundingBoxConstraint(self._q_env[env], self._q_env[env], fixed)
+        out = np.empty(len(self._q_env), dtype=object)
+        out[self._arm], out[env] = list(q_vars), list(fixed)
+        return out
+
+
+def _arm_plant():
+    """The planning Panda alone (fingers welded open, link0 at the world origin, as in the planning world)."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from scenes.panda import panda_urdf_fingers_open
+    plant = MultibodyPlant(0.0)
+    panda = Parser(plant, "panda").AddModels(str(panda_urdf_fingers_open()))[0]
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), RigidTransform())
+    plant.Finalize()
+    return plant, plant.GetBodyByName("panda_hand", panda)
 
 
 def _spaced(path: list, spacing: float) -> list:

@@ -210,12 +210,12 @@ def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds()
         qa = rng.uniform(scene.lower, scene.upper)
         qb = np.clip(qa + rng.normal(0, 0.3, 7), scene.lower, scene.upper)
         n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.005))
-        every = all(scene.checker.CheckConfigCollisionFree(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1))
+        every = all(scene.collision_free(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1))
         assert scene.path_free_dense([qa, qb]) == every == scene.path_free_dense([qb, qa])
         fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]     # a path sampled as finely as the step
         assert scene.path_free_dense(fine) == every == scene.path_free_dense(fine[::-1])
         verdicts.add(every)
-        if not scene.checker.CheckConfigCollisionFree(qb):
+        if not scene.collision_free(qb):
             assert not scene.path_free_dense([qa, qb]) and not scene.path_free_dense([qb])
     assert verdicts == {True, False}        # both kinds of segment were met
     scene.set_objects(poses_for_state(task, CASES[task][0]))
@@ -276,7 +276,7 @@ def test_the_dense_check_catches_a_collision_at_either_end_of_a_finely_sampled_p
         qb = np.clip(qa + rng.normal(0, 0.3, 7), scene.lower, scene.upper)
         n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.004))
         fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]
-        free = [bool(scene.checker.CheckConfigCollisionFree(q)) for q in fine]
+        free = [bool(scene.collision_free(q)) for q in fine]
         if not free[0] or all(free):
             continue
         first_hit = free.index(False)
@@ -298,7 +298,7 @@ def test_a_path_that_tips_the_held_object_over_is_refused():
         assert scene.upright(scene.home)
         tipped = scene.home.copy()
         tipped[5] += 0.9                        # the wrist pitched by ~52 degrees
-        assert not scene.upright(tipped) and scene.checker.CheckConfigCollisionFree(tipped)
+        assert not scene.upright(tipped) and scene.collision_free(tipped)
         n = int(np.ceil(0.9 / 0.004))
         fine = [scene.home + (tipped - scene.home) * t for t in np.linspace(0, 1, n + 1)]
         assert not scene.path_free_dense([scene.home, tipped]) and not scene.path_free_dense(fine)
@@ -328,3 +328,62 @@ def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_forc
         for grasp in grasps_for(task, index):
             squeeze_at_contact = kp * (closing_width_m(spec, grasp) / 2 - FINGER_CLOSED)
             assert squeeze_at_contact >= GRASP_FORCE_N, (spec.kind, grasp.name, squeeze_at_contact)
+
+
+@pytest.mark.parametrize("task", list(CASES))
+def test_objects_as_bodies_check_what_their_shapes_added_to_the_checker_did(task):
+    """The scene places objects (standing, and held under the hand) by q; a checker given their shapes the old
+    way (on the world where they stand, on the hand when held) must agree on every configuration, colliding or
+    free, near a real grasp and carry, in each of lowering's collision models and at the transfer's padding."""
+    from pydrake.math import RigidTransform
+    from pydrake.planning import SceneGraphCollisionChecker
+    from scenes.shapes import shape_parts
+    from scenes.world import build_world
+    from tamp.grasps import grasps_for
+    from tamp.scene import FINGER_PADDING_M, TCP_IN_HAND
+    state, actions = CASES[task]
+    scene = PlanningScene(task)
+    poses = poses_for_state(task, state)
+    motion = lower_action(scene, poses, actions[0], scene.home)
+    assert motion.ok
+    grasp = next(g for g in grasps_for(task, motion.object_index) if g.name == motion.grasp)
+    held = (motion.object_index, RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse())
+    others = [p for p in poses if p.index != motion.object_index]
+    models = {"all": (poses, None), "others": (others, None), "held": (others, held),
+              "placed": (others + [motion.place_pose], None)}
+    world = build_world(task, light_rig_count=0, clutter=False, distractors=False, robot="planning", objects=False)
+    reference = SceneGraphCollisionChecker(model=world.diagram, robot_model_instances=[world.panda],
+                                           edge_step_size=0.02, env_collision_padding=PADDING_M,
+                                           self_collision_padding=0.0)
+    hand = world.plant.GetBodyByName("panda_hand", world.panda)
+    for finger in ("panda_leftfinger", "panda_rightfinger"):
+        reference.SetPaddingOneRobotBodyAllEnvironmentPairs(
+            world.plant.GetBodyByName(finger, world.panda).index(), FINGER_PADDING_M)
+    q_ref = world.plant.GetPositions(world.plant.CreateDefaultContext())     # the held copies hang far away
+    rng = np.random.default_rng(12)
+    configs = [q for _, _, path, _ in motion.segments if path is not None for q in path]
+    configs = [np.clip(q + rng.normal(0, 0.08, 7), scene.lower, scene.upper) for q in configs for _ in range(12)]
+    verdicts = set()
+    for model, (standing, carried) in models.items():
+        for padding in ((PADDING_M, TRANSFER_PADDING_M) if model == "held" else (PADDING_M,)):
+            reference.RemoveAllAddedCollisionShapes()
+            for pose in standing:
+                for part in shape_parts(scene.layout.objects[pose.index], analytic_feet=True):
+                    if part.collision:
+                        reference.AddCollisionShapeToFrame("objects", world.plant.world_frame(), part.shape,
+                                                           pose.transform() @ part.X_BG)
+            if carried is not None:
+                for part in shape_parts(scene.layout.objects[carried[0]], analytic_feet=True):
+                    if part.collision:
+                        reference.AddCollisionShapeToBody("held", hand, part.shape, carried[1] @ part.X_BG)
+            reference.SetPaddingOneRobotBodyAllEnvironmentPairs(hand.index(), padding)
+            scene.set_objects(standing, carried)
+            scene.set_hand_padding(padding)
+            for q in configs:
+                x = q_ref.copy()
+                x[:7] = q
+                expected = bool(reference.CheckConfigCollisionFree(x))
+                assert scene.collision_free(q) == expected, (model, padding, q)
+                verdicts.add(expected)
+            scene.set_hand_padding()
+    assert verdicts == {True, False}
