@@ -134,10 +134,13 @@ def load_library(task: str, robot) -> MotionLibrary:
         if str(data["fingerprint"]) != fingerprint(task, robot):
             logging.getLogger(__name__).warning("%s was built for another world or arm: not used", path.name)
             return MotionLibrary()
-        library = MotionLibrary()
-        library.seeds = {_key_from(k, 2): q for k, q in zip(data["seed_keys"], data["seed_q"])}
-        starts = np.concatenate([[0], np.cumsum(data["path_len"])])
-        for k, a, b in zip(data["path_keys"], starts[:-1], starts[1:]):
-            *key, state = _key_from(k, 3)
-            library.paths.setdefault(tuple(key), []).append((state, data["path_q"][a:b]))
+        # Each read of a member decompresses it again: every array once (the shelf's paths read one by one
+        # took 0.4 s of every plan).
+        arrays = {name: data[name] for name in ("seed_keys", "seed_q", "path_keys", "path_len", "path_q")}
+    library = MotionLibrary()
+    library.seeds = {_key_from(k, 2): q for k, q in zip(arrays["seed_keys"], arrays["seed_q"])}
+    starts = np.concatenate([[0], np.cumsum(arrays["path_len"])])
+    for k, a, b in zip(arrays["path_keys"], starts[:-1], starts[1:]):
+        *key, state = _key_from(k, 3)
+        library.paths.setdefault(tuple(key), []).append((state, arrays["path_q"][a:b]))
     return library
