@@ -103,11 +103,15 @@ class PlanningScene:
                 self.plant.GetBodyByName(finger, self.world.panda).index(), FINGER_PADDING_M)
         # A held copy collides with what a shape on the hand would: not the hand, nor what the hand may touch
         # (the SRDF's pairs), nor the other copies (all hang at one spot far away).
-        arm_bodies = [self.plant.get_body(b) for b in self.plant.GetBodyIndices(self.world.panda)]
-        for k, copy in enumerate(self.world.held):
-            for body in [b for b in arm_bodies if self.checker.IsCollisionFilteredBetween(self.hand, b)] + \
-                    [self.hand] + self.world.held[k + 1:]:
-                self.checker.SetCollisionFilteredBetween(copy, body, True)
+        # (one matrix for all: a filter set pair by pair costs ~1 ms with two contexts)
+        matrix = self.checker.GetFilteredCollisionMatrix().copy()   # 1 filtered, 0 checked, -1 on the diagonal
+        hand, copies = int(self.hand.index()), [int(c.index()) for c in self.world.held]
+        row = matrix[hand].copy()
+        row[[hand, *copies]] = 1
+        for c in copies:
+            matrix[c, :], matrix[:, c] = row, row
+            matrix[c, c] = -1
+        self.checker.SetCollisionFilterMatrix(matrix)
         self._held_joints = [self.plant.GetJointByName(copy.name()) for copy in self.world.held]
         self._arm = self.plant.GetPositionsFromArray(
             self.world.panda, np.arange(self.plant.num_positions(), dtype=float)).astype(int)
