@@ -22,7 +22,7 @@ from core.files import atomic_write
 from scenes.robots import DEFAULT_ROBOT, get_robot
 from scenes.rules import Action, get_task
 from tamp.episode import FixedSequence, run_episode
-from tamp.export import trajectory_document, write_ros, write_trajectory
+from tamp.export import BackgroundExport
 from tamp.lower import ActionMotion, lower_action
 from tamp.scene import PlanningScene, cell_pose, poses_for_state
 from tamp.simulate import Faults, Simulation, placement_error_m
@@ -134,6 +134,8 @@ class Executor:
         self.result = Execution(task, start_state, [], robot=robot)
         self._t_all = time.perf_counter()
         t0 = time.perf_counter()
+        # Forked first, before this process starts the checker's and meshcat's threads.
+        self.export = BackgroundExport(get_robot(robot)) if self.out_dir is not None else None
         self.scene = planning_scene(task, robot)
         self.meshcat, self.result.html_note = _make_meshcat() if html and out_dir is not None else (None, "")
         self.faults = faults or Faults()
@@ -165,6 +167,8 @@ class Executor:
             self.log(f"action {n} {action}: motion failed: {motion.reason}")
             return {"action": action.as_dict(), "success": False, "state": self.state, "expected_state": want,
                     "reason": f"motion: {motion.reason}", "placement_error_m": None, "lowered": False}
+        if self.export is not None:
+            self.export.add(motion)             # its files are formatted while it is simulated
         t0 = time.perf_counter()
         saved = self.faults.open_early_s
         if slip:
@@ -221,11 +225,10 @@ class Executor:
         r.success = len(r.verdicts) == len(r.actions) and all(v["success"] for v in r.verdicts)
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            robot = self.scene.robot
-            json_path, csv_path = write_trajectory(self.out_dir / "trajectory.json",
-                                                   trajectory_document(self.task, self.executed, robot))
+            t0 = time.perf_counter()
+            json_path, csv_path, r.ros_files = self.export.write(self.out_dir, self.task, self.executed)
             r.trajectory_file, r.trajectory_csv = str(json_path), str(csv_path)
-            r.ros_files = write_ros(self.out_dir, self.executed, robot)
+            r.timings["export_s"] = time.perf_counter() - t0
             if self.meshcat is not None:
                 t0 = time.perf_counter()
                 atomic_write(self.out_dir / "replay.html", self.meshcat.StaticHtml().encode())

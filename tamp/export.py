@@ -42,19 +42,18 @@ GRIPPER_SPEED_M_S = 0.1         # width change per second in the gripper goals (
 GRASP_EPSILON_M = 0.01          # the Grasp goal succeeds when the pads stop within this of the named width
 
 
-def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
-    """The whole sequence's 1 kHz samples plus, per action, its time span, sample range and segments.
+SAMPLE_DIGITS = {"t": 6, "q": 9, "v": 6, "a": 6, "gripper": 6}     # decimals kept of each kind of sample
+
+
+def trajectory_head(task: str, motions: list, robot: Robot = PANDA) -> dict:
+    """trajectory.json but for its sample arrays: per action its time span, sample range and segments.
 
     `motions`: the lowered actions (tamp.lower.ActionMotion) in execution order, each starting where the
-    previous one ended."""
+    previous one ended (so each after the first adds one sample fewer than it has)."""
     per_action, offset, first = [], 0.0, 0
-    t, q, v, a, g = [], [], [], [], []
     for n, motion in enumerate(motions):
         traj: Trajectory = motion.trajectory
-        skip = 0 if n == 0 else 1          # each action starts where the previous ended
-        count = len(traj.t) - skip
-        t.append(traj.t[skip:] + offset); q.append(traj.q[skip:]); v.append(traj.v[skip:]); a.append(traj.a[skip:])
-        g.append(traj.gripper[skip:])
+        count = len(traj.t) - (0 if n == 0 else 1)
         per_action.append({
             "pick": motion.action.pick, "place": motion.action.place,
             "t_start": round(offset, 6), "t_end": round(offset + traj.duration, 6),
@@ -67,7 +66,6 @@ def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
         })
         first += count
         offset += traj.duration
-    cat = (lambda parts, width: np.concatenate(parts) if parts else np.zeros((0, width)))
     return {
         "format": FORMAT,
         "task": task,
@@ -81,12 +79,35 @@ def trajectory_document(task: str, motions: list, robot: Robot = PANDA) -> dict:
         "sample_dt": SAMPLE_DT,
         "duration_s": round(offset, 6),
         "actions": per_action,
-        "t": np.round(cat(t, 1).ravel(), 6).tolist() if t else [],
-        "q": np.round(cat(q, 7), 9).tolist(),
-        "v": np.round(cat(v, 7), 6).tolist(),
-        "a": np.round(cat(a, 7), 6).tolist(),
-        "gripper": np.round(cat(g, 1).ravel(), 6).tolist() if g else [],
     }
+
+
+def sample_texts(motion, n: int, offset_s: float) -> dict:
+    """Action `n`'s part of the samples, formatted: its items of trajectory.json's arrays (JSON, no brackets)
+    and its rows of trajectory.csv.  Parts formatted apart join into exactly the text of the whole (the
+    numbers are most of an export's time: ~0.25 s per format for 15 s of motion)."""
+    traj: Trajectory = motion.trajectory
+    skip = 0 if n == 0 else 1              # each action starts where the previous ended
+    arrays = {"t": traj.t[skip:] + offset_s, "q": traj.q[skip:], "v": traj.v[skip:], "a": traj.a[skip:],
+              "gripper": traj.gripper[skip:]}
+    values = {key: np.round(x, SAMPLE_DIGITS[key]).tolist() for key, x in arrays.items()}
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    for i, t in enumerate(values["t"]):
+        writer.writerow([t, *values["q"][i], *values["v"][i], *values["a"][i], values["gripper"][i], n])
+    return {"json": {key: json.dumps(x)[1:-1] for key, x in values.items()}, "csv": buffer.getvalue()}
+
+
+def trajectory_texts(head: dict, parts: list) -> tuple[str, str]:
+    """trajectory.json and trajectory.csv from the head and each action's sample_texts, in order."""
+    arrays = ", ".join(f'"{key}": [{", ".join(p["json"][key] for p in parts if p["json"][key])}]'
+                       for key in SAMPLE_DIGITS)
+    document = f"{json.dumps(head)[:-1]}, {arrays}}}"       # the arrays last, as json.dumps writes a whole dict
+    buffer = io.StringIO()
+    names = head["joint_names"]
+    csv.writer(buffer).writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names],
+                                 *[f"a_{j}" for j in names], "gripper", "action"])
+    return document, buffer.getvalue() + "".join(p["csv"] for p in parts)
 
 
 def ros_file_stem(index: int) -> str:
@@ -148,40 +169,90 @@ def ros_steps(motion, robot: Robot = PANDA, dt: float = ROS_SAMPLE_DT) -> dict:
             "point_spacing_s": dt, "steps": steps}
 
 
-def write_trajectory(path: Path, document: dict) -> tuple[Path, Path]:
-    """`path` (JSON) and the same samples as CSV beside it (one row a sample, the action's index)."""
-    path = Path(path)
-    atomic_write(path, json.dumps(document).encode())
-    action_of = np.zeros(len(document["t"]), int)
-    for k, a in enumerate(document["actions"]):
-        action_of[a["samples"][0]:a["samples"][1]] = k
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
-    names = document["joint_names"]
-    writer.writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names], *[f"a_{j}" for j in names],
-                     "gripper", "action"])
-    for i, t in enumerate(document["t"]):
-        writer.writerow([t, *document["q"][i], *document["v"][i], *document["a"][i], document["gripper"][i],
-                         int(action_of[i])])
-    csv_path = path.with_suffix(".csv")
-    atomic_write(csv_path, buffer.getvalue().encode())
-    return path, csv_path
+def ros_texts(motion, n: int, robot: Robot = PANDA) -> dict:
+    """Action `n`'s ROS 2 steps as YAML and JSON, keyed by the file names they are written to."""
+    doc = ros_steps(motion, robot)
+    stem = f"ros2/{ros_file_stem(n)}"
+    return {f"{stem}.yaml": yaml_text(doc), f"{stem}.json": json.dumps(doc)}
 
 
-def write_ros(folder: Path, motions: list, robot: Robot = PANDA) -> list[str]:
-    """FOLDER/ros2/action_NN.yaml and .json for each motion; the names written, relative to `folder`."""
+def action_texts(motion, n: int, offset_s: float, robot: Robot = PANDA) -> dict:
+    """Everything the export writes for action `n` (starting `offset_s` into the sequence): one pure call, so
+    that a worker process can format it while the next action is simulated."""
+    return {"samples": sample_texts(motion, n, offset_s), "ros": ros_texts(motion, n, robot)}
+
+
+def write_export(folder: Path, task: str, motions: list, robot: Robot = PANDA, texts: list | None = None):
+    """FOLDER/trajectory.json and .csv, and FOLDER/ros2/action_NN.yaml and .json for each motion (each file
+    written to a temporary file and renamed); `texts`: the motions' action_texts when formatted already.
+    Returns (json path, csv path, the ROS 2 files' names relative to `folder`)."""
     folder = Path(folder)
+    if texts is None:
+        texts, offset = [], 0.0
+        for n, motion in enumerate(motions):
+            texts.append(action_texts(motion, n, offset, robot))
+            offset += motion.trajectory.duration
+    document, rows = trajectory_texts(trajectory_head(task, motions, robot), [t["samples"] for t in texts])
+    json_path, csv_path = folder / "trajectory.json", folder / "trajectory.csv"
+    atomic_write(json_path, document.encode())
+    atomic_write(csv_path, rows.encode())
     (folder / "ros2").mkdir(parents=True, exist_ok=True)
     for old in (folder / "ros2").glob("action_*.*"):      # an earlier try's, in this folder of ours
         old.unlink()
     names = []
-    for n, motion in enumerate(motions):
-        doc = ros_steps(motion, robot)
-        stem = f"ros2/{ros_file_stem(n)}"
-        atomic_write(folder / f"{stem}.yaml", yaml_text(doc).encode())
-        atomic_write(folder / f"{stem}.json", json.dumps(doc).encode())
-        names += [f"{stem}.yaml", f"{stem}.json"]
-    return names
+    for text in texts:
+        for name, content in text["ros"].items():
+            atomic_write(folder / name, content.encode())
+            names.append(name)
+    return json_path, csv_path, names
+
+
+class BackgroundExport:
+    """Each action's export formatted in a forked worker process while the next is simulated, written by
+    `write` at the end.  The physics releases the GIL but formatting numbers holds it: on a thread beside the
+    physics it slowed the physics by as much as it saved.  Where fork is missing, or should the worker fail,
+    the files are formatted at the end as before: the same bytes either way."""
+
+    def __init__(self, robot: Robot = PANDA):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        self.robot = robot
+        self._pool = None
+        if "fork" in multiprocessing.get_all_start_methods():
+            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"),
+                                             initializer=_ignore_ctrl_c)
+        self._added: list = []           # (motion, future)
+        self._offset = 0.0
+
+    def add(self, motion) -> None:
+        """Start formatting `motion`, the next action of the sequence."""
+        future = None
+        if self._pool is not None:
+            future = self._pool.submit(action_texts, motion, len(self._added), self._offset, self.robot)
+        self._added.append((motion, future))
+        self._offset += motion.trajectory.duration
+
+    def write(self, folder: Path, task: str, motions: list):
+        """write_export of `motions` (those added, in order), with what the worker formatted."""
+        texts = None
+        if [m for m, _ in self._added] == list(motions) and all(f is not None for _, f in self._added):
+            try:
+                texts = [f.result() for _, f in self._added]
+            except Exception:           # a dead worker: format here
+                texts = None
+        self.close()
+        return write_export(folder, task, motions, self.robot, texts)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+
+def _ignore_ctrl_c() -> None:
+    """The worker leaves Ctrl-C to its parent (which stops the work and reports once)."""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def yaml_text(doc) -> str:

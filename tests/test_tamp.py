@@ -387,3 +387,24 @@ def test_objects_as_bodies_check_what_their_shapes_added_to_the_checker_did(task
                 verdicts.add(expected)
             scene.set_hand_padding()
     assert verdicts == {True, False}
+
+
+def test_the_export_formatted_in_the_worker_is_byte_for_byte_the_one_formatted_here(executions, tmp_path):
+    """execute() formats each action's files in a forked worker while it is simulated; writing the same motions
+    here must give the same bytes, and so must the fallback when the motions written are not those added."""
+    from tamp.export import BackgroundExport, write_export
+    result, folder = executions["box_stacking"]
+    names = ["trajectory.json", "trajectory.csv", *result.ros_files]
+    _, _, ros = write_export(tmp_path / "here", "box_stacking", result.motions, PANDA)
+    assert ros == result.ros_files
+    for name in names:
+        assert (tmp_path / "here" / name).read_bytes() == (folder / name).read_bytes(), name
+    export = BackgroundExport(PANDA)
+    export.add(result.motions[0])
+    export.add(result.motions[0])           # not what is written below: formatted here instead
+    export.write(tmp_path / "fallback", "box_stacking", result.motions)
+    for name in names:
+        assert (tmp_path / "fallback" / name).read_bytes() == (folder / name).read_bytes(), name
+    doc = json.loads((folder / "trajectory.json").read_text())
+    traj = result.motions[0].trajectory
+    assert doc["q"] == np.round(traj.q, 9).tolist() and doc["t"] == np.round(traj.t, 6).tolist()
