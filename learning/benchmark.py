@@ -10,6 +10,7 @@ import csv
 import io
 from pathlib import Path
 
+from core.workers import ignore_ctrl_c
 from core.errors import BadInput
 from learning.config import TABLE_ROWS, TrainConfig
 
@@ -133,12 +134,6 @@ def check_ray_address(address: str, timeout_s: float = 3.0) -> None:
 
 def _job(arguments: tuple) -> tuple[str, dict]:
     return arguments[0], job(*arguments)
-
-
-def ignore_ctrl_c() -> None:
-    """In a worker: Ctrl-C reaches the whole process group; only the parent answers it."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_benchmark(data: str, out: str, task: str, models: list[str] | None = None, augment: int = 0, seed: int = 0,

@@ -265,7 +265,7 @@ class LocalJobs:
     def _new_pool(self):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        from learning.benchmark import ignore_ctrl_c
+        from core.workers import ignore_ctrl_c
         return ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"), initializer=ignore_ctrl_c)
 
     def cluster(self) -> dict:

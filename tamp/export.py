@@ -214,13 +214,9 @@ class BackgroundExport:
     the files are formatted at the end as before: the same bytes either way."""
 
     def __init__(self, robot: Robot = PANDA):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from core.workers import one_worker
         self.robot = robot
-        self._pool = None
-        if "fork" in multiprocessing.get_all_start_methods():
-            self._pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork"),
-                                             initializer=_ignore_ctrl_c)
+        self._pool = one_worker("fork")
         self._added: list = []           # (motion, future)
         self._offset = 0.0
 
@@ -247,12 +243,6 @@ class BackgroundExport:
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
-
-
-def _ignore_ctrl_c() -> None:
-    """The worker leaves Ctrl-C to its parent (which stops the work and reports once)."""
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def yaml_text(doc) -> str:
