@@ -26,8 +26,8 @@ from scenes.rules import Action
 from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, closing_width_m,
                          grasps_for)
 from tamp.ik import solve_ik
-from tamp.motion import plan_path
-from tamp.scene import DENSE_STEP_RAD, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
+from tamp.motion import free_curves, plan_path
+from tamp.scene import TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
 from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
@@ -203,6 +203,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     # re-adds shapes: ~1-5 ms): phase 1 ends holding the object, and the last move leaves every object standing.
     free_moves = [("transfer", "lift", "preplace", "held")] + ([("to_home", "retreat", None, "placed")] if home else [])
     free_moves.append(("to_pregrasp", None, "pregrasp", "all"))
+    move_curves = {}
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
@@ -218,6 +219,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         if result.path is None:
             return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
         paths[seg] = (result.method, result.path)
+        move_curves[seg] = result.curves        # checked as the arm will run them
     order = [("to_pregrasp", "all"), ("approach", "all"), ("close", None), ("lift_off", "others"),
              ("lift", "held"), ("transfer", "held"), ("lower", "held"), ("set_down", "others"), ("open", None),
              ("retreat", "placed")] + ([("to_home", "placed")] if home else [])
@@ -229,25 +231,18 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
             segments.append((seg, paths[seg][0], paths[seg][1], model))
         else:
             segments.append((seg, "straight", paths[seg], model))
-    curves = {seg: checked_curves(scene, path, models[model]) for seg, _, path, model in segments if path is not None}
+    curves = {seg: move_curves.get(seg) or checked_curves(scene, path, models[model])
+              for seg, _, path, model in segments if path is not None}
     return (segments, curves), ""
 
 
 def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:
-    """The path's timing curves, each spline re-checked densely with `objects` (set_objects' arguments).
-
-    A spline that touches anything falls back to its checked straight segments (stops at its waypoints).
-    Straight curves are the checked segments themselves: the objects are set only when a spline needs it
-    (setting them costs milliseconds)."""
-    out = []
-    for curve in path_curves(path):
-        if not curve.straight:
-            scene.set_objects(*objects)
-        if curve.straight or scene.path_free_dense(curve.dense(DENSE_STEP_RAD)):
-            out.append(curve)
-        else:
-            out += [Curve(curve.points[k:k + 2]) for k in range(len(curve.points) - 1)]
-    return out
+    """The timing curves of a path whose straight segments are checked already, each spline re-checked densely
+    with `objects` (set_objects' arguments; set only when a spline needs them: setting them costs time)."""
+    if all(curve.straight for curve in path_curves(path)):
+        return path_curves(path)
+    scene.set_objects(*objects)
+    return free_curves(scene, path, segments_checked=True)
 
 
 def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,

@@ -2,8 +2,10 @@
 
 The Drake checker is OMPL's validity test; OMPL's simplifier shortcuts the
 path (a rope shortcut, then fewer vertices: on 27 shelf plans half the time of
-its full `simplifySolution` and 9 % shorter paths); every returned path is
-re-checked densely (DENSE_STEP_RAD) before it is trusted, and a path failing
+its full `simplifySolution` and 9 % shorter paths).  What is checked densely
+(DENSE_STEP_RAD) before a path is trusted is what the arm will run: its timing
+curves (`free_curves`), the splines gliding through its corners, or where a
+spline touches anything, the straight segments that replace it; a path failing
 that re-check is planned again at a finer resolution.
 """
 from __future__ import annotations
@@ -13,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tamp.scene import DENSE_STEP_RAD, EDGE_STEP_RAD, PlanningScene
+from tamp.timing import Curve, path_curves
 
 RRT_TIMEOUT_S = 3.0
 RRT_STEP_RAD = 0.05         # OMPL checks its edges this finely; the dense re-check decides
@@ -26,6 +29,7 @@ class PathResult:
     method: str                  # "direct" | "library" | "rrt_connect" | "failed"
     reason: str = ""
     seconds: float = 0.0
+    curves: list | None = None   # what the arm runs along `path` (timing curves), each densely checked
 
 
 def _init_ompl():
@@ -73,6 +77,27 @@ def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad:
     return path
 
 
+def free_curves(scene: PlanningScene, path, segments_checked: bool = False) -> list[Curve] | None:
+    """The path's timing curves, each densely checked with the scene's current objects; a spline that touches
+    anything is replaced by its straight segments, checked in turn (unless `segments_checked`: the path's
+    segments were checked already); None when one of those collides.
+
+    The executed motion is checked, and the waypoints' straight segments only where it runs them: checking
+    them first as well cost a tenth of a shelf lowering."""
+    out = []
+    for curve in path_curves(path):
+        if curve.straight and segments_checked:
+            out.append(curve)
+            continue
+        if not curve.straight and scene.path_free_dense(curve.dense(DENSE_STEP_RAD)):
+            out.append(curve)
+            continue
+        if not segments_checked and not scene.path_free_dense(list(curve.points)):
+            return None
+        out += [Curve(curve.points[k:k + 2]) for k in range(len(curve.points) - 1)]
+    return out
+
+
 def _length(path) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:])))
 
@@ -90,16 +115,18 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
     if not scene.free(qb):
         return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
     if scene.path_free_dense([qa, qb]):
-        return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0)
+        return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0, curves=[Curve([qa, qb])])
     # Shortest first (in joint space, through these ends): another state's path can be longer than needed here.
     for path in sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length):
-        if scene.path_free_dense(path):
-            return PathResult(path, "library", seconds=time.perf_counter() - t0)
+        curves = free_curves(scene, path)
+        if curves is not None:
+            return PathResult(path, "library", seconds=time.perf_counter() - t0, curves=curves)
     for resolution in (RRT_STEP_RAD, EDGE_STEP_RAD, DENSE_STEP_RAD):
         path = _rrt_connect(scene, qa, qb, timeout_s, resolution)
         if path is None:
             return PathResult(None, "failed", f"RRT-Connect found no path in {timeout_s:.0f} s",
                               time.perf_counter() - t0)
-        if scene.path_free_dense(path):
-            return PathResult(path, "rrt_connect", seconds=time.perf_counter() - t0)
+        curves = free_curves(scene, path)
+        if curves is not None:
+            return PathResult(path, "rrt_connect", seconds=time.perf_counter() - t0, curves=curves)
     return PathResult(None, "failed", "planned path failed the dense collision re-check", time.perf_counter() - t0)

@@ -255,3 +255,34 @@ def test_the_simulated_command_follows_the_samples_and_their_rates():
     command.hold(np.array([7.0, 8.0]))
     context.SetTime(context.get_time())
     assert np.allclose(port.Eval(context), [7, 8, 0, 0]) and np.allclose(command.value(3.0).ravel(), [7, 8])
+
+
+class _Walls:
+    """A stand-in scene whose obstacle is a box in joint space: path_free_dense samples each segment finely."""
+
+    def __init__(self, low2, high2):
+        self.low = np.r_[0.68, low2, [-1.0] * 5]
+        self.high = np.r_[0.69, high2, [1.0] * 5]
+
+    def path_free_dense(self, path, step: float = 0.0005) -> bool:
+        path = [np.asarray(q, float) for q in path]
+        for qa, qb in zip(path[:-1], path[1:]):
+            for t in np.linspace(0, 1, int(np.ceil(np.max(np.abs(qb - qa)) / step)) + 1):
+                q = qa + (qb - qa) * t
+                if np.all(q >= self.low) and np.all(q <= self.high):
+                    return False
+        return True
+
+
+def test_free_curves_checks_what_the_arm_runs_a_spline_or_where_it_touches_the_segments():
+    """A gentle zigzag runs as one spline, which near joint 1 = 0.685 bulges ~1.1e-3 rad above its straight
+    segments (at joint 2 ~ 2.3e-3 against ~3.4e-3).  An obstacle on the segments only leaves the spline; one on
+    the spline only makes the arm run the segments; one on both refuses the path."""
+    from tamp.motion import free_curves
+    zigzag = [np.r_[x, y, np.zeros(5)] for x, y in ((0, 0), (0.2, 0.004), (0.4, 0), (0.6, 0.004), (0.8, 0))]
+    on_segments = free_curves(_Walls(0.0021, 0.0026), zigzag)
+    assert on_segments is not None and len(on_segments) == 1 and not on_segments[0].straight
+    on_spline = free_curves(_Walls(0.0031, 0.0037), zigzag)
+    assert on_spline is not None and len(on_spline) == 4 and all(c.straight for c in on_spline)
+    assert free_curves(_Walls(0.002, 0.004), zigzag) is None
+    assert len(free_curves(_Walls(0.1, 0.2), zigzag)) == 1       # nothing in the way
