@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -74,8 +75,17 @@ MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the st
 def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
     """The given seeds, then a fixed set of random ones within the joint range (16: with 8 one FR3 shelf
     transition of 1528 found no place configuration; the first 8 are the same either way)."""
+    return [*seeds, *_random_seeds(tuple(scene.lower), tuple(scene.upper), n_random)]
+
+
+@lru_cache(maxsize=8)
+def _random_seeds(lower: tuple, upper: tuple, n: int) -> tuple:
+    """Drawn once a joint range (drawing them took ~0.7 ms a call, two calls a transition)."""
     rng = np.random.default_rng(11)
-    return [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(n_random))]
+    seeds = tuple(rng.uniform(lower, upper) for _ in range(n))
+    for seed in seeds:
+        seed.setflags(write=False)          # shared by every call
+    return seeds
 
 
 def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> bool:
