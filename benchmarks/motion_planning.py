@@ -9,8 +9,10 @@ we print our ratio to it.
         [--pose-noise-mm 3 --yaw-noise-deg 2 --seed 0] [--shuffle-objects] [--no-library]
         [--baseline /path/to/old-checkout]
 
-`--baseline DIR` then runs DIR's own copy of this script (a checkout of the code before, with its .venv) on
-the same transitions and poses in a fresh process, and prints its figures beside these with their ratio.
+`--baseline DIR` runs, task by task, this script and DIR's own copy of it (a checkout of the code before,
+with its .venv) on the same transitions and poses, each in a fresh process, one right after the other (the
+order alternating, `--repeats` times each), and prints both codes' figures with their ratios and the median
+of the per-transition ratios: this machine's speed drifts by 10-50 % between runs minutes apart.
 """
 from __future__ import annotations
 
@@ -60,10 +62,13 @@ def main() -> int:
                              "library was built): arrangements a plan meets after its first action")
     parser.add_argument("--no-library", action="store_true", help="plan from scratch (tamp.experience unused)")
     parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
+    parser.add_argument("--repeats", type=int, default=1, help="with --baseline: runs of each code a task")
     args = parser.parse_args()
     if args.baseline and (args.shuffle_objects or args.no_library):
         parser.error("--baseline runs the old script with these flags, which it lacks: leave out "
                      "--shuffle-objects and --no-library")
+    if args.baseline:
+        return _beside_baseline(Path(args.baseline).resolve(), args)
     rng = np.random.default_rng(args.seed)
     rows, summary = [], []
     for task in args.tasks.split(","):
@@ -100,13 +105,15 @@ def main() -> int:
         print(f"| {task} | {n} | {100 * ok / n:.1f} % | {rrt} | {library} | {med:.3f} | {p95:.3f} | {mx:.3f} | "
               f"{med / CUROBO_MEDIAN_S:.1f}x | {setup:.2f} |")
     if args.csv:
-        with open(args.csv, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    if args.baseline:
-        _beside_baseline(Path(args.baseline).resolve(), rows, sys.argv[1:])
+        _write_csv(args.csv, rows)
     return 0
+
+
+def _write_csv(path, rows: list) -> None:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def _figures(rows: list, task: str) -> tuple:
@@ -116,32 +123,44 @@ def _figures(rows: list, task: str) -> tuple:
     return float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), 100 * float(ok), float(motion)
 
 
-def _beside_baseline(baseline: Path, rows: list, argv: list) -> None:
-    """Run the baseline checkout's copy of this script with the same flags; print both, with ratios."""
+def _beside_baseline(baseline: Path, args) -> int:
+    """Per task, this script and the baseline's, each in a fresh process with the same flags, one right after
+    the other; both codes' figures (over all their runs) and the ratios, and the per-transition ratio."""
     import subprocess
     import tempfile
+    flags = [f"--pose-noise-mm={args.pose_noise_mm}", f"--yaw-noise-deg={args.yaw_noise_deg}", f"--seed={args.seed}"]
+    flags += [f"--limit={args.limit}"] if args.limit else []
+    codes = {"now": Path(__file__).resolve().parents[1], "before": baseline}
+    runs = {"now": [], "before": []}
+    tasks = args.tasks.split(",")
     with tempfile.TemporaryDirectory() as tmp:
-        flags, skip = [], False
-        for a in argv:              # the same transitions and noise; our --csv and --baseline stay ours
-            if skip:
-                skip = False
-            elif a in ("--csv", "--baseline"):
-                skip = True
-            elif not a.startswith(("--csv=", "--baseline=")):
-                flags.append(a)
-        out = Path(tmp) / "before.csv"
-        subprocess.run([str(baseline / ".venv/bin/python"), str(baseline / "benchmarks/motion_planning.py"), *flags,
-                        "--csv", str(out)], cwd=baseline, check=True, stdout=subprocess.DEVNULL)
-        with open(out, newline="") as f:
-            before = list(csv.DictReader(f))
-    print(f"\nBeside {baseline} (its own code, the same transitions and poses, run after these in a fresh process):\n")
+        for k, task in enumerate(tasks):           # each task alone: the noise is drawn from the seed per task
+            for r in range(args.repeats):
+                for who in (("now", "before") if (k + r) % 2 == 0 else ("before", "now")):
+                    out = Path(tmp) / f"{who}-{task}-{r}.csv"
+                    code = codes[who]
+                    subprocess.run([str(code / ".venv/bin/python"), str(code / "benchmarks/motion_planning.py"),
+                                    *flags, f"--tasks={task}", "--csv", str(out)], cwd=code, check=True,
+                                   stdout=subprocess.DEVNULL)
+                    with open(out, newline="") as f:
+                        runs[who].append(list(csv.DictReader(f)))
+    if args.csv:
+        _write_csv(args.csv, [row for rows in runs["now"] for row in rows])
+    print(f"Each task alone, this code and {baseline} (its own code, the same transitions and poses), each in "
+          f"a fresh process, one after the other, {args.repeats} run(s) each:\n")
     print("| task | median s now | before | ratio | p95 s now | before | ratio | max s now | before | ratio | "
-          "success now / before | mean motion s now / before |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for task in dict.fromkeys(r["task"] for r in rows):
-        now, old = _figures(rows, task), _figures(before, task)
-        cells = [f"{now[k]:.3f} | {old[k]:.3f} | {now[k] / old[k]:.2f}" for k in range(3)]
-        print(f"| {task} | " + " | ".join(cells) + f" | {now[3]:.1f} / {old[3]:.1f} % | {now[4]:.2f} / {old[4]:.2f} |")
+          "per-transition ratio, median | success now / before | mean motion s now / before |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for task in tasks:
+        now = [row for rows in runs["now"] for row in rows if row["task"] == task]
+        old = [row for rows in runs["before"] for row in rows if row["task"] == task]
+        a, b = _figures(now, task), _figures(old, task)
+        cells = [f"{a[k]:.3f} | {b[k]:.3f} | {a[k] / b[k]:.2f}" for k in range(3)]
+        paired = np.median([float(x["planning_s"]) / float(y["planning_s"]) for x, y in zip(now, old)
+                            if float(y["planning_s"]) > 0])
+        print(f"| {task} | " + " | ".join(cells) + f" | {paired:.2f} | {a[3]:.1f} / {b[3]:.1f} % | "
+              f"{a[4]:.2f} / {b[4]:.2f} |")
+    return 0
 
 
 if __name__ == "__main__":
