@@ -195,7 +195,7 @@ class PlanningScene:
         if self._held_up is not None and not all(self.upright(q) for q in _spaced(path, 4 * step)):
             return False
         everywhere = Parallelism.Max()
-        batch = [self.full(path[0])]            # configurations not yet checked, in path order
+        batch = []                              # configurations not yet checked, in path order
 
         def batch_free() -> bool:
             free = all(self.checker.CheckConfigsCollisionFree(batch, everywhere)) if batch else True
@@ -203,9 +203,10 @@ class PlanningScene:
             return free
 
         try:
-            for qa, qb in zip(path[:-1], path[1:]):
+            for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
                 largest = float(np.max(np.abs(qb - qa)))
-                if largest <= step:
+                if largest <= step:             # an edge checks its start: so does a run of samples, only first
+                    batch += [self.full(qa)] if k == 0 else []
                     batch.append(self.full(qb))
                     continue
                 if not batch_free():
