@@ -140,7 +140,8 @@ class PlanningScene:
     def set_objects(self, poses: list[ObjectPose], held: tuple[int, object] | None = None) -> None:
         """Environment = `poses` (objects standing); `held` = (index, X_HO) carried by the hand.
 
-        Standing objects move by their q (free); the held object's shapes are re-added only when it changes.
+        Both are placed by the environment's part of the checked q (nothing is added to the checker): a change
+        costs only setting and reading back the poses.
         """
         standing = {p.index: p for p in poses}
         key = None if held is None else (held[0], tuple(np.round(held[1].GetAsMatrix34().ravel(), 9)))
