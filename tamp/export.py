@@ -234,8 +234,8 @@ class BackgroundExport:
         if [m for m, _ in self._added] == list(motions) and all(f is not None for _, f in self._added):
             try:
                 texts = [f.result() for _, f in self._added]
-            except Exception:           # a dead worker: format here
-                texts = None
+            except Exception:           # a dead worker: texts stays None, and they are formatted here
+                pass
         self.close()
         return write_export(folder, task, motions, self.robot, texts)
 

@@ -8,6 +8,8 @@ and the straight joint-space segment between them stays near the Cartesian line.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from tamp.scene import IK_DISTANCE_M, TCP_IN_HAND, PlanningScene
@@ -25,14 +27,12 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
     joint limits (the same ones every call, so lowering is deterministic).
     Each seed is solved first without the distance constraint (~10x faster);
     only an answer in collision is solved again with it.  The constraint's checker context is made only
-    then (no answer collided in 90 random transitions of the three tasks) and dropped on return: the
-    checker updates every live context on each added shape (~0.7 ms a shape and context).
+    then (no answer collided in 90 random transitions of the three tasks) and dropped on return.
     `quick_first` tries NLopt's SLSQP before SNOPT on each seed: for a target a few cm from its seed (the
     straight moves) it takes ~0.9 ms against ~2.6, lands within ~1e-3 rad of SNOPT's answer, and fails on ~8 %
     of such problems, which SNOPT then solves (100 random ones, a probe).
     """
-    rng = np.random.default_rng(7)
-    seeds = [*seeds, *(rng.uniform(scene.lower, scene.upper) for _ in range(random_restarts))]
+    seeds = [*seeds, *random_seeds(tuple(scene.lower), tuple(scene.upper), random_restarts, 7)]
     distance_context = None
     for seed in seeds:
         if quick_first:
@@ -48,6 +48,17 @@ def solve_ik(scene: PlanningScene, X_WT, seeds, *, collision: bool = True,
             if q is not None and scene.free(q):
                 return q
     return None
+
+
+@lru_cache(maxsize=16)
+def random_seeds(lower: tuple, upper: tuple, n: int, rng_seed: int) -> tuple:
+    """`n` configurations drawn uniformly within [lower, upper] from `rng_seed`: the same every call, drawn once
+    (drawing them took ~0.7 ms a call, several calls a transition), read-only since every call shares them."""
+    rng = np.random.default_rng(rng_seed)
+    seeds = tuple(rng.uniform(lower, upper) for _ in range(n))
+    for seed in seeds:
+        seed.setflags(write=False)
+    return seeds
 
 
 def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = False) -> np.ndarray | None:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
@@ -26,7 +25,7 @@ from scenes.layout import cell_of, state_from_positions
 from scenes.rules import Action
 from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, approach_for, closing_width_m,
                          grasps_for)
-from tamp.ik import solve_ik
+from tamp.ik import random_seeds, solve_ik
 from tamp.motion import free_curves, plan_path
 from tamp.scene import TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
 from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
@@ -75,17 +74,7 @@ MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the st
 def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
     """The given seeds, then a fixed set of random ones within the joint range (16: with 8 one FR3 shelf
     transition of 1528 found no place configuration; the first 8 are the same either way)."""
-    return [*seeds, *_random_seeds(tuple(scene.lower), tuple(scene.upper), n_random)]
-
-
-@lru_cache(maxsize=8)
-def _random_seeds(lower: tuple, upper: tuple, n: int) -> tuple:
-    """Drawn once a joint range (drawing them took ~0.7 ms a call, two calls a transition)."""
-    rng = np.random.default_rng(11)
-    seeds = tuple(rng.uniform(lower, upper) for _ in range(n))
-    for seed in seeds:
-        seed.setflags(write=False)          # shared by every call
-    return seeds
+    return [*seeds, *random_seeds(tuple(scene.lower), tuple(scene.upper), n_random, 11)]
 
 
 def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> bool:
@@ -209,8 +198,8 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         return None, why
     for seg in ("approach", "set_down", "lower"):
         paths[seg] = paths[seg][::-1]
-    # Phase 2: free moves between them, in the order that changes the checker's objects least (each change
-    # re-adds shapes: ~1-5 ms): phase 1 ends holding the object, and the last move leaves every object standing.
+    # Phase 2: free moves between them, in the order that changes the checker's objects least: phase 1 ends
+    # holding the object, and the last move leaves every object standing.
     free_moves = [("transfer", "lift", "preplace", "held")] + ([("to_home", "retreat", None, "placed")] if home else [])
     free_moves.append(("to_pregrasp", None, "pregrasp", "all"))
     move_curves = {}
@@ -248,11 +237,12 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
 
 def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:
     """The timing curves of a path whose straight segments are checked already, each spline re-checked densely
-    with `objects` (set_objects' arguments; set only when a spline needs them: setting them costs time)."""
-    if all(curve.straight for curve in path_curves(path)):
-        return path_curves(path)
+    with `objects` (set_objects' arguments, set only when a spline needs them)."""
+    curves = path_curves(path)
+    if all(curve.straight for curve in curves):
+        return curves
     scene.set_objects(*objects)
-    return free_curves(scene, path, segments_checked=True)
+    return free_curves(scene, curves, segments_checked=True)
 
 
 def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,

@@ -77,15 +77,15 @@ def _rrt_connect(scene: PlanningScene, qa, qb, timeout_s: float, resolution_rad:
     return path
 
 
-def free_curves(scene: PlanningScene, path, segments_checked: bool = False) -> list[Curve] | None:
-    """The path's timing curves, each densely checked with the scene's current objects; a spline that touches
-    anything is replaced by its straight segments, checked in turn (unless `segments_checked`: the path's
-    segments were checked already); None when one of those collides.
+def free_curves(scene: PlanningScene, curves: list[Curve], segments_checked: bool = False) -> list[Curve] | None:
+    """A path's timing curves (`path_curves`), each densely checked with the scene's current objects; a spline
+    that touches anything is replaced by its straight segments, checked in turn (unless `segments_checked`:
+    the path's segments were checked already); None when one of those collides.
 
     The executed motion is checked, and the waypoints' straight segments only where it runs them: checking
     them first as well cost a tenth of a shelf lowering."""
     out = []
-    for curve in path_curves(path):
+    for curve in curves:
         if curve.straight and segments_checked:
             out.append(curve)
             continue
@@ -118,7 +118,7 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
         return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0, curves=[Curve([qa, qb])])
     # Shortest first (in joint space, through these ends): another state's path can be longer than needed here.
     for path in sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length):
-        curves = free_curves(scene, path)
+        curves = free_curves(scene, path_curves(path))
         if curves is not None:
             return PathResult(path, "library", seconds=time.perf_counter() - t0, curves=curves)
     for resolution in (RRT_STEP_RAD, EDGE_STEP_RAD, DENSE_STEP_RAD):
@@ -126,7 +126,7 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
         if path is None:
             return PathResult(None, "failed", f"RRT-Connect found no path in {timeout_s:.0f} s",
                               time.perf_counter() - t0)
-        curves = free_curves(scene, path)
+        curves = free_curves(scene, path_curves(path))
         if curves is not None:
             return PathResult(path, "rrt_connect", seconds=time.perf_counter() - t0, curves=curves)
     return PathResult(None, "failed", "planned path failed the dense collision re-check", time.perf_counter() - t0)

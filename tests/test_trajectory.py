@@ -279,10 +279,11 @@ def test_free_curves_checks_what_the_arm_runs_a_spline_or_where_it_touches_the_s
     segments (at joint 2 ~ 2.3e-3 against ~3.4e-3).  An obstacle on the segments only leaves the spline; one on
     the spline only makes the arm run the segments; one on both refuses the path."""
     from tamp.motion import free_curves
+    from tamp.timing import path_curves
     zigzag = [np.r_[x, y, np.zeros(5)] for x, y in ((0, 0), (0.2, 0.004), (0.4, 0), (0.6, 0.004), (0.8, 0))]
-    on_segments = free_curves(_Walls(0.0021, 0.0026), zigzag)
+    on_segments = free_curves(_Walls(0.0021, 0.0026), path_curves(zigzag))
     assert on_segments is not None and len(on_segments) == 1 and not on_segments[0].straight
-    on_spline = free_curves(_Walls(0.0031, 0.0037), zigzag)
+    on_spline = free_curves(_Walls(0.0031, 0.0037), path_curves(zigzag))
     assert on_spline is not None and len(on_spline) == 4 and all(c.straight for c in on_spline)
-    assert free_curves(_Walls(0.002, 0.004), zigzag) is None
-    assert len(free_curves(_Walls(0.1, 0.2), zigzag)) == 1       # nothing in the way
+    assert free_curves(_Walls(0.002, 0.004), path_curves(zigzag)) is None
+    assert len(free_curves(_Walls(0.1, 0.2), path_curves(zigzag))) == 1       # nothing in the way
