@@ -72,6 +72,7 @@ class Part:
     X_BG: object                # RigidTransform from the body frame
     rgba: tuple | None          # None: collision only
     collision: bool = True
+    foot: bool = False          # what the object stands on (the simulation makes it the compliant part)
 
 
 def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
@@ -89,7 +90,7 @@ def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
     def foot(r):
         if analytic_feet:
             return Part(Cylinder(r, FOOT_HEIGHT_M), at(FOOT_HEIGHT_M / 2), None)
-        return Part(Convex(str(foot_mesh(r))), at(0.0), None)
+        return Part(Convex(str(foot_mesh(r))), at(0.0), None, foot=True)
 
     def standing(r, h, rgba):
         """A cylinder of radius r, height h from the base: drawn whole, colliding from its foot up (for the

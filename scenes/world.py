@@ -74,6 +74,10 @@ PAD_MODULUS_PA = 1e6
 # (scenes/shapes.py).
 PAD_RESOLUTION_M = 0.005
 OBJECT_RESOLUTION_M = 0.01
+# An object with a foot (the round ones, scenes/shapes.py) stands on it, compliant, and is rigid above it: the
+# compliant pads then meet a rigid body, and compliant-rigid contact costs less in every held step than
+# compliant-compliant.  Boxes stay compliant throughout: under a rigid box a thin compliant foot made stacks
+# bounce at 7.5 ms.
 
 
 def contact_properties(kind: str, sim_friction: float | None):
@@ -140,12 +144,15 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
     merged = merged_visual(spec)
     if merged is not None:
         plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(str(merged)), f"{spec.name}_v", spec.color)
-    for n, part in enumerate(shape_parts(spec)):
+    parts = shape_parts(spec)
+    footed = any(part.foot for part in parts)
+    for n, part in enumerate(parts):
         if part.rgba is not None and merged is None:
             plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
         if collision and part.collision:
+            kind = "rigid" if footed and not part.foot else "compliant"     # see PAD_RESOLUTION_M
             plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}",
-                                            contact_properties("compliant", sim_friction))
+                                            contact_properties(kind, sim_friction))
     return body
 
 

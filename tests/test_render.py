@@ -147,8 +147,9 @@ def test_round_objects_stand_on_a_thin_foot_and_look_whole():
     for spec in layout.objects:
         parts = shape_parts(spec)
         collision = [p for p in parts if p.collision]
-        feet = [p for p in collision if isinstance(p.shape, Convex) and p.X_BG.translation()[2] == 0.0
-                and "foot" in str(p.shape.source().path())]
+        feet = [p for p in collision if p.foot]
+        assert all(isinstance(p.shape, Convex) and p.X_BG.translation()[2] == 0.0
+                   and "foot" in str(p.shape.source().path()) for p in feet), spec.name
         assert len(feet) == 1, spec.name
         rest = [p for p in collision if p not in feet]
         assert rest, spec.name

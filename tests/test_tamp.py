@@ -331,6 +331,34 @@ def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_forc
 
 
 @pytest.mark.parametrize("task", list(CASES))
+def test_simulated_objects_stand_on_compliant_parts_and_the_pads_meet_a_rigid_body_above_a_foot(task):
+    """An object with a foot stands on it, compliant, and is rigid above it, so the compliant pads meet it
+    compliant-rigid (cheaper than compliant-compliant); a footless object is compliant throughout.  Either way
+    what stands on a rigid support is compliant (rigid on rigid would fall back to point contact)."""
+    from scenes.layout import get_layout
+    from scenes.shapes import shape_parts
+    from scenes.world import build_world
+    world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False, friction=1.0)
+    plant, inspector = world.plant, world.scene_graph.model_inspector()
+
+    def compliant(geometry) -> bool:
+        return inspector.GetProximityProperties(geometry).HasProperty("hydroelastic", "hydroelastic_modulus")
+
+    for body, spec in zip(world.objects, get_layout(task).objects):
+        parts = shape_parts(spec)
+        footed = any(part.foot for part in parts)
+        geometries = plant.GetCollisionGeometriesForBody(body)
+        assert len(geometries) == sum(part.collision for part in parts), spec.name
+        for geometry in geometries:
+            part = parts[int(inspector.GetName(geometry).rsplit("_c", 1)[1])]
+            assert compliant(geometry) == (part.foot or not footed), (spec.name, inspector.GetName(geometry))
+        assert footed == (spec.kind != "box"), spec.name
+    pads = [g for finger in ("panda_leftfinger", "panda_rightfinger")
+            for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(finger, world.panda)) if compliant(g)]
+    assert len(pads) == 2
+
+
+@pytest.mark.parametrize("task", list(CASES))
 def test_objects_as_bodies_check_what_their_shapes_added_to_the_checker_did(task):
     """The scene places objects (standing, and held under the hand) by q; a checker given their shapes the old
     way (on the world where they stand, on the hand when held) must agree on every configuration, colliding or
