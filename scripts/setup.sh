@@ -8,6 +8,9 @@ extras=""
 [ "${1:-}" = "test" ] && extras="[test,cluster]"     # the grid tests run a local Ray cluster
 python3 -m venv .venv
 .venv/bin/pip install -q -e ".${extras}"
+# Byte-compile the project now, as pip does an installed package: where Python may not write its caches
+# (PYTHONDONTWRITEBYTECODE, a read-only checkout) every `cli.py` process would otherwise compile ~30 modules (~40 ms).
+.venv/bin/python -m compileall -q -j 0 cli.py core learning pipeline scenes tamp >/dev/null
 if [ "${1:-}" = "test" ] && ! command -v chromium >/dev/null 2>&1; then
     sudo=""
     [ "$(id -u)" -ne 0 ] && sudo="sudo"
