@@ -103,6 +103,26 @@ def test_an_action_without_the_way_home_ends_at_its_retreat_and_is_shorter():
     assert np.allclose(on.trajectory.q[-1], on.segments[-1][2][-1]) and on.duration_s < home.duration_s
 
 
+def test_a_straight_move_one_edge_cannot_follow_takes_two_through_the_midpoint_on_the_line():
+    """Into a shelf slot one joint-space edge strays over 1 cm from the pad centre's line, which IK every 1.5 cm
+    (9 solves) would follow; two edges through the line's midpoint follow it too, and each is checked."""
+    import tamp.lower as lower
+    from tamp.execute import planning_scene
+    scene = planning_scene("shelf_arrangement")
+    motion = lower.lower_action(scene, poses_for_state("shelf_arrangement", "11110000"), Action(1, 7), scene.home)
+    assert motion.ok, motion.reason
+    paths = {name: path for name, method, path, _ in motion.segments if method == "straight"}
+    halved = [name for name, path in paths.items() if len(path) == 3]
+    assert halved, {name: len(path) for name, path in paths.items()}
+    for name in halved:
+        path = paths[name]
+        ends = scene.tcp_pose(path[0]), scene.tcp_pose(path[-1])
+        middle = (ends[0].translation() + ends[1].translation()) / 2
+        assert np.linalg.norm(scene.tcp_pose(path[1]).translation() - middle) < 2e-3, name
+        assert not lower._follows_line(scene, [path[0], path[-1]], *ends), name     # one edge would stray
+        assert lower._follows_line(scene, path, *ends), name
+
+
 def test_fault_fingers_that_do_not_close_is_caught_by_the_verdict():
     result = execute("box_manipulation", "110100100", [Action(1, 2)], None, html=False,
                      faults=Faults(fingers_stay_open=True), log=lambda _: None)
