@@ -6,6 +6,7 @@ stderr), 3 a plan or execution that ran and failed its verdict.
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import signal
@@ -574,10 +575,11 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     code = main()
-    if "ompl" in sys.modules:
-        # OMPL's nanobind bindings report reference "leaks" at interpreter exit
-        # (planner objects held by C++); every file is closed by now.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    # Every file is closed by now (each written to a temporary file and renamed).  Run the exit handlers (Ray's
+    # shutdown among them) and leave without the interpreter's teardown: it freed Drake's worlds and renderers
+    # object by object, ~0.17 s of a simulated plan (0.05-0.06 s from main's return to the process's end without
+    # it, 0.20-0.27 s with it), and OMPL's nanobind bindings report reference "leaks" in it.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    atexit._run_exitfuncs()
+    os._exit(code)
