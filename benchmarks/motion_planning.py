@@ -126,24 +126,19 @@ def _figures(rows: list, task: str) -> tuple:
 def _beside_baseline(baseline: Path, args) -> int:
     """Per task, this script and the baseline's, each in a fresh process with the same flags, one right after
     the other; both codes' figures (over all their runs) and the ratios, and the per-transition ratio."""
-    import subprocess
     import tempfile
+    from benchmarks.baseline import alternating, run_script
     flags = [f"--pose-noise-mm={args.pose_noise_mm}", f"--yaw-noise-deg={args.yaw_noise_deg}", f"--seed={args.seed}"]
     flags += [f"--limit={args.limit}"] if args.limit else []
     codes = {"now": Path(__file__).resolve().parents[1], "before": baseline}
     runs = {"now": [], "before": []}
     tasks = args.tasks.split(",")
     with tempfile.TemporaryDirectory() as tmp:
-        for k, task in enumerate(tasks):           # each task alone: the noise is drawn from the seed per task
-            for r in range(args.repeats):
-                for who in (("now", "before") if (k + r) % 2 == 0 else ("before", "now")):
-                    out = Path(tmp) / f"{who}-{task}-{r}.csv"
-                    code = codes[who]
-                    subprocess.run([str(code / ".venv/bin/python"), str(code / "benchmarks/motion_planning.py"),
-                                    *flags, f"--tasks={task}", "--csv", str(out)], cwd=code, check=True,
-                                   stdout=subprocess.DEVNULL)
-                    with open(out, newline="") as f:
-                        runs[who].append(list(csv.DictReader(f)))
+        for task, r, who in alternating(tasks, args.repeats):   # each task alone: its noise is drawn per task
+            out = Path(tmp) / f"{who}-{task}-{r}.csv"
+            run_script(codes[who], "motion_planning.py", [*flags, f"--tasks={task}", "--csv", str(out)])
+            with open(out, newline="") as f:
+                runs[who].append(list(csv.DictReader(f)))
     if args.csv:
         _write_csv(args.csv, [row for rows in runs["now"] for row in rows])
     print(f"Each task alone, this code and {baseline} (its own code, the same transitions and poses), each in "

@@ -6,6 +6,11 @@ before the next, and counts as a success when the simulated state is the one
 the task rules expect.  An episode stops at its first failure.
 
     .venv/bin/python benchmarks/simulation.py [--transitions 50] [--chain 5] [--seed 0] [--tasks ...] [--robot fr3]
+        [--baseline /path/to/old-checkout --repeats 1]
+
+`--baseline DIR` runs, task by task, this script and DIR's own copy of it (a checkout of the code before, with
+its .venv) on the same episodes, each in a fresh process, one right after the other (the order alternating,
+`--repeats` times each), and prints both codes' figures with the real-time factors' ratio.
 """
 from __future__ import annotations
 
@@ -56,7 +61,11 @@ def main() -> int:
     parser.add_argument("--time-step", type=float, default=0.0, help="physics step in s (0: each task's layout's)")
     parser.add_argument("--contact", choices=("lagged", "similar", "sap"),
                         help="SAP's contact approximation (default: each task's layout's)")
+    parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
+    parser.add_argument("--repeats", type=int, default=1, help="with --baseline: runs of each code a task")
     args = parser.parse_args()
+    if args.baseline:
+        return _beside_baseline(Path(args.baseline).resolve(), args)
     print("| task | physics | transitions simulated | success | real-time factor | placement error median mm | "
           "max mm | wall s per transition |")
     print("|---|---|---|---|---|---|---|---|")
@@ -94,6 +103,33 @@ def main() -> int:
               f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)
+    return 0
+
+
+def _beside_baseline(baseline: Path, args) -> int:
+    """Per task, this script and the baseline's with the same flags (the same episodes: they are drawn from the
+    seed), one right after the other; both codes' figures, the median over runs where repeated."""
+    from benchmarks.baseline import alternating, run_script, table_row
+    flags = [f"--transitions={args.transitions}", f"--chain={args.chain}", f"--seed={args.seed}",
+             f"--robot={args.robot}"]
+    flags += ([f"--time-step={args.time_step}"] if args.time_step else []) + \
+        ([f"--contact={args.contact}"] if args.contact else [])
+    codes = {"now": Path(__file__).resolve().parents[1], "before": baseline}
+    tasks = args.tasks.split(",")
+    rows = {(task, who): [] for task in tasks for who in codes}
+    for task, _, who in alternating(tasks, args.repeats):
+        rows[task, who].append(table_row(run_script(codes[who], "simulation.py", [*flags, f"--tasks={task}"]), task))
+    print(f"Each task alone, this code and {baseline} (its own code, the same episodes), each in a fresh process, "
+          f"one after the other, {args.repeats} run(s) each; median over runs:\n")
+    print("| task | physics now | transitions | success now / before | real-time factor now / before | ratio | "
+          "placement error median mm now / before | max mm now / before |")
+    print("|---|---|---|---|---|---|---|---|")
+    for task in tasks:
+        now, old = ({k: float(np.median([float(r[k].rstrip(" %")) for r in rows[task, who]])) for k in (3, 4, 5, 6)}
+                    for who in codes)
+        print(f"| {task} | {rows[task, 'now'][0][1]} | {rows[task, 'now'][0][2]} | {now[3]:.1f} / {old[3]:.1f} % | "
+              f"{now[4]:.2f} / {old[4]:.2f} | {now[4] / old[4]:.2f} | {now[5]:.1f} / {old[5]:.1f} | "
+              f"{now[6]:.1f} / {old[6]:.1f} |")
     return 0
 
 

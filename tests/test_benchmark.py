@@ -2,6 +2,8 @@
 import csv
 import json
 
+import pytest
+
 from conftest import run_cli
 from learning.benchmark import best_marks, tables
 
@@ -51,3 +53,15 @@ def test_benchmark_cli_end_to_end(tmp_path):
             assert r.returncode == 2 and "no known state" in r.stderr, r.stderr
     r = run_cli("benchmark", "--task", "box_stacking", "--views", "front", "--models", "pca,vit", "--out", out)
     assert r.returncode == 2 and "unknown model 'vit'" in r.stderr
+
+
+def test_a_baseline_runs_beside_this_code_in_alternating_order_and_its_row_is_read_back():
+    """Paired runs: every repeat of a task runs both codes, the first alternating; a printed row is found by task."""
+    from benchmarks.baseline import alternating, table_row
+    order = list(alternating(["a", "b"], 2))
+    assert order == [("a", 0, "now"), ("a", 0, "before"), ("a", 1, "before"), ("a", 1, "now"),
+                     ("b", 0, "before"), ("b", 0, "now"), ("b", 1, "now"), ("b", 1, "before")]
+    text = "| task | x |\n|---|---|\n| box_stacking | 4.23 |\n  FAILED box_stacking ...\n| shelf | 3.1 % |\n"
+    assert table_row(text, "shelf") == ["shelf", "3.1 %"] and table_row(text, "box_stacking")[1] == "4.23"
+    with pytest.raises(ValueError):
+        table_row(text, "box_manipulation")
