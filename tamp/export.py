@@ -26,6 +26,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -90,12 +91,30 @@ def sample_texts(motion, n: int, offset_s: float) -> dict:
     skip = 0 if n == 0 else 1              # each action starts where the previous ended
     arrays = {"t": traj.t[skip:] + offset_s, "q": traj.q[skip:], "v": traj.v[skip:], "a": traj.a[skip:],
               "gripper": traj.gripper[skip:]}
-    values = {key: np.round(x, SAMPLE_DIGITS[key]).tolist() for key, x in arrays.items()}
-    buffer = io.StringIO()
-    writer = csv.writer(buffer)
-    for i, t in enumerate(values["t"]):
-        writer.writerow([t, *values["q"][i], *values["v"][i], *values["a"][i], values["gripper"][i], n])
-    return {"json": {key: json.dumps(x)[1:-1] for key, x in values.items()}, "csv": buffer.getvalue()}
+    # Each number is written once, as json.dumps and csv.writer both write a float (its repr), and the text
+    # joined from those: the same bytes in a third of the time of formatting each format apart.
+    texts = {key: _float_texts(x, SAMPLE_DIGITS[key]) for key, x in arrays.items()}
+    rows = {key: _rows(texts[key], arrays[key].shape[1]) for key in ("q", "v", "a")}
+    json_texts = {key: ", ".join(texts[key]) for key in ("t", "gripper")}
+    json_texts.update({key: ", ".join(f"[{', '.join(row)}]" for row in rows[key]) for key in rows})
+    action = str(n)
+    lines = [",".join([t, *q, *v, *a, g, action]) for t, q, v, a, g in
+             zip(texts["t"], rows["q"], rows["v"], rows["a"], texts["gripper"])]
+    return {"json": {key: json_texts[key] for key in SAMPLE_DIGITS},
+            "csv": "".join(line + CSV_LINE_END for line in lines)}
+
+
+CSV_LINE_END = "\r\n"          # csv.writer's line terminator, which trajectory.csv has always had
+
+
+def _float_texts(x: np.ndarray, digits: int) -> list[str]:
+    """Every value of `x`, rounded to `digits` decimals, as Python writes the float (repr: json.dumps and
+    csv.writer write it so), in row-major order."""
+    return list(map(repr, np.round(x, digits).ravel().tolist()))
+
+
+def _rows(texts: list[str], width: int) -> list[list[str]]:
+    return [texts[k:k + width] for k in range(0, len(texts), width)]
 
 
 def trajectory_texts(head: dict, parts: list) -> tuple[str, str]:
@@ -126,9 +145,10 @@ def joint_trajectory(robot: Robot, q, v, a, dt: float) -> dict:
     keep = list(range(0, len(q), step))
     if keep[-1] != len(q) - 1:
         keep.append(len(q) - 1)
-    points = [{"positions": np.round(q[k], 9).tolist(), "velocities": np.round(v[k], 6).tolist(),
-               "accelerations": np.round(a[k], 6).tolist(), "effort": [],
-               "time_from_start": _duration(k * SAMPLE_DT)} for k in keep]
+    positions, velocities = np.round(q[keep], 9).tolist(), np.round(v[keep], 6).tolist()
+    accelerations = np.round(a[keep], 6).tolist()
+    points = [{"positions": positions[i], "velocities": velocities[i], "accelerations": accelerations[i],
+               "effort": [], "time_from_start": _duration(k * SAMPLE_DT)} for i, k in enumerate(keep)]
     return {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
             "joint_names": list(robot.joint_names), "points": points}
 
@@ -288,13 +308,22 @@ def _flows(value) -> bool:
 
 def _yaml_flow(value) -> str:
     if isinstance(value, list):
-        return "[" + ", ".join(_yaml_scalar(x) for x in value) + "]"
+        return "[" + ", ".join(_yaml_scalars(value)) + "]"
     return "{}" if isinstance(value, dict) else _yaml_scalar(value)
+
+
+def _yaml_scalars(values: list) -> list[str]:
+    """`_yaml_scalar` of each, with a fast path for a list of Python floats (a trajectory point): a float's repr
+    is already its YAML scalar when it has a point; the rest (1e-06, inf, nan) take `_yaml_scalar`."""
+    if all(type(x) is float for x in values):
+        return [text if "." in text else _yaml_scalar(x) for text, x in zip(map(repr, values), values)]
+    return [_yaml_scalar(x) for x in values]
 
 
 _YAML_WORDS = {"y", "yes", "n", "no", "true", "false", "on", "off", "null", "~"}   # YAML 1.1 reads these as bool/null
 
 
+@lru_cache(maxsize=256)
 def _yaml_key(key: str) -> str:
     plain = key.replace("_", "a").isalnum() and key.isascii() and not key[0].isdigit() and key.lower() not in _YAML_WORDS
     return key if plain else json.dumps(key)
