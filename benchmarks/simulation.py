@@ -124,12 +124,14 @@ def _beside_baseline(baseline: Path, args) -> int:
     print("| task | physics now | transitions | success now / before | real-time factor now / before | ratio | "
           "placement error median mm now / before | max mm now / before |")
     print("|---|---|---|---|---|---|---|---|")
+    columns = {"success": 3, "rtf": 4, "median": 5, "max": 6}      # of the table `main` prints
     for task in tasks:
-        now, old = ({k: float(np.median([float(r[k].rstrip(" %")) for r in rows[task, who]])) for k in (3, 4, 5, 6)}
-                    for who in codes)
-        print(f"| {task} | {rows[task, 'now'][0][1]} | {rows[task, 'now'][0][2]} | {now[3]:.1f} / {old[3]:.1f} % | "
-              f"{now[4]:.2f} / {old[4]:.2f} | {now[4] / old[4]:.2f} | {now[5]:.1f} / {old[5]:.1f} | "
-              f"{now[6]:.1f} / {old[6]:.1f} |")
+        now, old = ({name: float(np.median([float(r[k].rstrip(" %")) for r in rows[task, who]]))
+                     for name, k in columns.items()} for who in codes)
+        physics, transitions = rows[task, "now"][0][1:3]
+        print(f"| {task} | {physics} | {transitions} | {now['success']:.1f} / {old['success']:.1f} % | "
+              f"{now['rtf']:.2f} / {old['rtf']:.2f} | {now['rtf'] / old['rtf']:.2f} | "
+              f"{now['median']:.1f} / {old['median']:.1f} | {now['max']:.1f} / {old['max']:.1f} |")
     return 0
 
 

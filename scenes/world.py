@@ -74,10 +74,6 @@ PAD_MODULUS_PA = 1e6
 # (scenes/shapes.py).
 PAD_RESOLUTION_M = 0.005
 OBJECT_RESOLUTION_M = 0.01
-# An object with a foot (the round ones, scenes/shapes.py) stands on it, compliant, and is rigid above it: the
-# compliant pads then meet a rigid body, and compliant-rigid contact costs less in every held step than
-# compliant-compliant.  Boxes stay compliant throughout: under a rigid box a thin compliant foot made stacks
-# bounce at 7.5 ms.
 
 
 def contact_properties(kind: str, sim_friction: float | None):
@@ -150,7 +146,10 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
         if part.rgba is not None and merged is None:
             plant.RegisterVisualGeometry(body, part.X_BG, part.shape, f"{spec.name}_v{n}", part.rgba)
         if collision and part.collision:
-            kind = "rigid" if footed and not part.foot else "compliant"     # see PAD_RESOLUTION_M
+            # An object with a foot (the round ones) stands on it, compliant, and is rigid above it: the compliant
+            # pads then meet a rigid body, cheaper in every held step than compliant-compliant.  Boxes stay
+            # compliant throughout: under a rigid box a thin compliant foot made stacks bounce at 7.5 ms.
+            kind = "rigid" if footed and not part.foot else "compliant"
             plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}",
                                             contact_properties(kind, sim_friction))
     return body

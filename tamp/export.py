@@ -44,6 +44,7 @@ GRASP_EPSILON_M = 0.01          # the Grasp goal succeeds when the pads stop wit
 
 
 SAMPLE_DIGITS = {"t": 6, "q": 9, "v": 6, "a": 6, "gripper": 6}     # decimals kept of each kind of sample
+CSV_LINE_END = "\r\n"          # trajectory.csv's line terminator (csv.writer's, which it has always had)
 
 
 def trajectory_head(task: str, motions: list, robot: Robot = PANDA) -> dict:
@@ -95,16 +96,12 @@ def sample_texts(motion, n: int, offset_s: float) -> dict:
     # joined from those: the same bytes in a third of the time of formatting each format apart.
     texts = {key: _float_texts(x, SAMPLE_DIGITS[key]) for key, x in arrays.items()}
     rows = {key: _rows(texts[key], arrays[key].shape[1]) for key in ("q", "v", "a")}
-    json_texts = {key: ", ".join(texts[key]) for key in ("t", "gripper")}
-    json_texts.update({key: ", ".join(f"[{', '.join(row)}]" for row in rows[key]) for key in rows})
+    json_texts = {key: ", ".join(f"[{', '.join(row)}]" for row in rows[key]) if key in rows else ", ".join(texts[key])
+                  for key in SAMPLE_DIGITS}
     action = str(n)
     lines = [",".join([t, *q, *v, *a, g, action]) for t, q, v, a, g in
              zip(texts["t"], rows["q"], rows["v"], rows["a"], texts["gripper"])]
-    return {"json": {key: json_texts[key] for key in SAMPLE_DIGITS},
-            "csv": "".join(line + CSV_LINE_END for line in lines)}
-
-
-CSV_LINE_END = "\r\n"          # csv.writer's line terminator, which trajectory.csv has always had
+    return {"json": json_texts, "csv": "".join(line + CSV_LINE_END for line in lines)}
 
 
 def _float_texts(x: np.ndarray, digits: int) -> list[str]:
@@ -124,7 +121,7 @@ def trajectory_texts(head: dict, parts: list) -> tuple[str, str]:
     document = f"{json.dumps(head)[:-1]}, {arrays}}}"       # the arrays last, as json.dumps writes a whole dict
     buffer = io.StringIO()
     names = head["joint_names"]
-    csv.writer(buffer).writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names],
+    csv.writer(buffer, lineterminator=CSV_LINE_END).writerow(["t", *[f"q_{j}" for j in names], *[f"v_{j}" for j in names],
                                  *[f"a_{j}" for j in names], "gripper", "action"])
     return document, buffer.getvalue() + "".join(p["csv"] for p in parts)
 
