@@ -42,13 +42,14 @@ def random_episode(task: str, rng, length: int):
     return start, actions
 
 
-def _override_physics(task: str, time_step: float, contact: str | None) -> None:
+def _override_physics(task: str, time_step: float, contact: str | None, modulus_pa: float = 0.0) -> None:
     """Candidate physics settings, measured before they go into scenes/layout.py."""
     import dataclasses
     from scenes import layout
     base = layout.LAYOUTS[task]
     layout.LAYOUTS[task] = dataclasses.replace(base, sim_time_step_s=time_step or base.sim_time_step_s,
-                                               sim_contact_approximation=contact or base.sim_contact_approximation)
+                                               sim_contact_approximation=contact or base.sim_contact_approximation,
+                                               sim_object_modulus_pa=modulus_pa or base.sim_object_modulus_pa)
 
 
 def main() -> int:
@@ -61,9 +62,13 @@ def main() -> int:
     parser.add_argument("--time-step", type=float, default=0.0, help="physics step in s (0: each task's layout's)")
     parser.add_argument("--contact", choices=("lagged", "similar", "sap"),
                         help="SAP's contact approximation (default: each task's layout's)")
+    parser.add_argument("--object-modulus", type=float, default=0.0,
+                        help="the objects' hydroelastic modulus in Pa (0: each task's layout's)")
     parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
     parser.add_argument("--repeats", type=int, default=1, help="with --baseline: runs of each code a task")
     args = parser.parse_args()
+    if args.baseline and args.object_modulus:
+        parser.error("--baseline runs the old script with these flags, which lacks --object-modulus")
     if args.baseline:
         return _beside_baseline(Path(args.baseline).resolve(), args)
     print("| task | physics | transitions simulated | success | real-time factor | placement error median mm | "
@@ -71,7 +76,7 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|")
     for task in args.tasks.split(","):
         rng = np.random.default_rng(args.seed)
-        _override_physics(task, args.time_step, args.contact)
+        _override_physics(task, args.time_step, args.contact, args.object_modulus)
         done = ok = 0
         sim_time = sim_wall = 0.0
         errors, failures = [], []
@@ -98,7 +103,8 @@ def main() -> int:
         wall = time.perf_counter() - t0
         e = np.array(errors) * 1000
         physics = get_layout(task)
-        print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation} | {done} | "
+        print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation}, "
+              f"{physics.sim_object_modulus_pa / 1e6:g} MPa | {done} | "
               f"{100 * ok / done:.1f} % | {sim_time / sim_wall:.2f} | "
               f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
@@ -113,7 +119,8 @@ def _beside_baseline(baseline: Path, args) -> int:
     flags = [f"--transitions={args.transitions}", f"--chain={args.chain}", f"--seed={args.seed}",
              f"--robot={args.robot}"]
     flags += ([f"--time-step={args.time_step}"] if args.time_step else []) + \
-        ([f"--contact={args.contact}"] if args.contact else [])
+        ([f"--contact={args.contact}"] if args.contact else []) + \
+        ([f"--object-modulus={args.object_modulus}"] if args.object_modulus else [])
     codes = {"now": Path(__file__).resolve().parents[1], "before": baseline}
     tasks = args.tasks.split(",")
     rows = {(task, who): [] for task in tasks for who in codes}

@@ -54,6 +54,8 @@ class Layout:
     # SAP's convex approximation of contact (Drake's DiscreteContactApproximation: lagged | similar | sap;
     # TAMSI cannot run the arm's implicit PD actuators)
     sim_contact_approximation: str = "lagged"
+    # Hydroelastic modulus (Pa) of the objects' compliant parts (boxes whole, round objects' feet).
+    sim_object_modulus_pa: float = 5e6
 
 
 BOX_COLORS = ((0.85, 0.15, 0.12, 1.0), (0.15, 0.6, 0.2, 1.0), (0.15, 0.3, 0.85, 1.0), (0.95, 0.8, 0.1, 1.0))
@@ -124,9 +126,12 @@ LAYOUTS: dict[str, Layout] = {
             "left": Camera(eye=(1.10, 0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
             "right": Camera(eye=(1.10, -0.62, 0.42), target=(0.55, 0.0, 0.08), fov_y_deg=32),
         },
-        # 7.5 ms: 100 of 100 simulated transitions on validation seeds 1 and 2, real-time factor ~1.5x that of
-        # 5 ms (10 ms: stacks wobble at rest and topple, 86 %); the shelf at 7.5 ms lost 3 of 50 (kept at 5 ms)
-        sim_time_step_s=0.0075,
+        # 10 ms on boxes of 1 MPa: 100 of 100 simulated transitions on validation seeds 1 and 2, placement error
+        # median 2.2 mm both, real-time factor 1.16-1.27x that of 7.5 ms at 5 MPa (which had been ~1.5x that of
+        # 5 ms).  At 5 MPa, 10 ms made stacks wobble at rest and topple (86 %); the softer contact holds them.
+        # The shelf at 7.5 ms lost 3 of 50, and at 1 MPa placed 2 mm worse (kept at 5 ms, 5 MPa).
+        sim_time_step_s=0.01,
+        sim_object_modulus_pa=1e6,
     ),
     "shelf_arrangement": Layout(
         task="shelf_arrangement",

@@ -64,7 +64,6 @@ class World:
 # Contact in the physics simulation: compliant objects and finger pads against
 # rigid scenery (hydroelastic); mu = 1 as for rubber pads on card or ceramic.
 FRICTION = 1.0
-OBJECT_MODULUS_PA = 5e6
 PAD_MODULUS_PA = 1e6
 # Pressure-field mesh sizes: the small finger pads need fine tetrahedra; an
 # object's at 1 cm cut the cost of its contacts (shelf task: idle real-time
@@ -76,9 +75,10 @@ PAD_RESOLUTION_M = 0.005
 OBJECT_RESOLUTION_M = 0.01
 
 
-def contact_properties(kind: str, sim_friction: float | None):
+def contact_properties(kind: str, sim_friction: float | None, modulus_pa: float | None = None):
     """Collision properties of `kind` ("compliant", "pad", "rigid") for the simulation
-    (`sim_friction` given), or plain friction for the other worlds (None)."""
+    (`sim_friction` given; a compliant object's `modulus_pa`, its layout's), or plain friction for the other
+    worlds (None)."""
     from pydrake.geometry import (AddCompliantHydroelasticProperties, AddContactMaterial,
                                   AddRigidHydroelasticProperties, ProximityProperties)
     from pydrake.multibody.plant import CoulombFriction
@@ -91,9 +91,11 @@ def contact_properties(kind: str, sim_friction: float | None):
         AddRigidHydroelasticProperties(resolution_hint=0.01, properties=props)
     else:
         pad = kind == "pad"
+        if not pad and modulus_pa is None:
+            raise ValueError("a compliant object needs its layout's modulus (sim_object_modulus_pa)")
         AddCompliantHydroelasticProperties(resolution_hint=PAD_RESOLUTION_M if pad else OBJECT_RESOLUTION_M,
                                            properties=props,
-                                           hydroelastic_modulus=PAD_MODULUS_PA if pad else OBJECT_MODULUS_PA)
+                                           hydroelastic_modulus=PAD_MODULUS_PA if pad else modulus_pa)
     return props
 
 
@@ -133,7 +135,7 @@ def _add_held_copy(plant, instance, spec: ObjectSpec, hand):
 
 
 def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix: str = "",
-                     sim_friction: float | None = None):
+                     sim_friction: float | None = None, modulus_pa: float | None = None):
     from pydrake.geometry import Mesh
     from pydrake.math import RigidTransform
     body = _object_body(plant, instance, spec, prefix)
@@ -151,7 +153,7 @@ def _add_free_object(plant, instance, spec: ObjectSpec, collision: bool, prefix:
             # compliant throughout: under a rigid box a thin compliant foot made stacks bounce at 7.5 ms.
             kind = "rigid" if footed and not part.foot else "compliant"
             plant.RegisterCollisionGeometry(body, part.X_BG, part.shape, f"{spec.name}_c{n}",
-                                            contact_properties(kind, sim_friction))
+                                            contact_properties(kind, sim_friction, modulus_pa))
     return body
 
 
@@ -350,7 +352,8 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     if objects:
         objects_instance = plant.AddModelInstance("objects")
         object_bodies = [_add_planning_object(plant, objects_instance, spec) if robot == "planning" else
-                         _add_free_object(plant, objects_instance, spec, True, sim_friction=sim_friction)
+                         _add_free_object(plant, objects_instance, spec, True, sim_friction=sim_friction,
+                                          modulus_pa=layout.sim_object_modulus_pa)
                          for spec in layout.objects]
     held_bodies = []
     if robot == "planning":
@@ -360,7 +363,8 @@ def build_world(task: str, *, time_step: float = 0.0, light_rig_count: int = N_L
     distractor_bodies = []
     if distractors and layout.distractors:
         inst = plant.AddModelInstance("distractors")
-        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_", sim_friction)
+        distractor_bodies = [_add_free_object(plant, inst, spec, True, "distractor_", sim_friction,
+                                              layout.sim_object_modulus_pa)
                              for spec in layout.distractors]
     clutter_bodies = []
     if clutter and any(c.clutter for c in layout.cameras.values()):

@@ -372,10 +372,20 @@ def test_simulated_objects_stand_on_compliant_parts_and_the_pads_meet_a_rigid_bo
         for geometry in geometries:
             part = parts[int(inspector.GetName(geometry).rsplit("_c", 1)[1])]
             assert compliant(geometry) == (part.foot or not footed), (spec.name, inspector.GetName(geometry))
+            if compliant(geometry):     # each task's own stiffness (box stacking's softer, for its 10 ms step)
+                modulus = inspector.GetProximityProperties(geometry).GetProperty("hydroelastic", "hydroelastic_modulus")
+                assert modulus == get_layout(task).sim_object_modulus_pa, (spec.name, modulus)
         assert footed == (spec.kind != "box"), spec.name
     pads = [g for finger in ("panda_leftfinger", "panda_rightfinger")
             for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(finger, world.panda)) if compliant(g)]
     assert len(pads) == 2
+
+
+def test_a_compliant_object_without_its_layouts_modulus_is_refused():
+    from scenes.world import contact_properties
+    with pytest.raises(ValueError, match="modulus"):
+        contact_properties("compliant", 1.0)
+    assert contact_properties("pad", 1.0).HasProperty("hydroelastic", "hydroelastic_modulus")
 
 
 @pytest.mark.parametrize("task", list(CASES))
