@@ -40,7 +40,9 @@ def fingerprint(task: str, robot) -> str:
     from tamp import grasps, scene
     from tamp.grasps import grasps_for
     layout = get_layout(task)
-    world = {"layout": dataclasses.asdict(layout), "robot": [robot.name, robot.q_min, robot.q_max],
+    # The physics' settings (sim_*) do not move a stored configuration: a new step or stiffness keeps the library.
+    planned = {k: v for k, v in dataclasses.asdict(layout).items() if not k.startswith("sim_")}
+    world = {"layout": planned, "robot": [robot.name, robot.q_min, robot.q_max],
              "clearances": [scene.PADDING_M, scene.FINGER_PADDING_M, scene.TRANSFER_PADDING_M, scene.IK_DISTANCE_M,
                             scene.CARRY_TILT_MAX_DEG, grasps.TOP_APPROACH_M, grasps.FRONT_APPROACH_M,
                             grasps.SUPPORT_CLEAR_M, grasps.RELEASE_HEIGHT_M],

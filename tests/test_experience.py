@@ -23,6 +23,19 @@ def test_the_committed_libraries_were_built_from_todays_worlds(task, robot):
     assert library.seeds, "an up-to-date library with no seeds"
 
 
+def test_the_fingerprint_follows_what_planning_sees_not_the_physics(monkeypatch):
+    """A new physics step or stiffness keeps the library; moving the cells makes it another world."""
+    import dataclasses
+    from scenes import layout
+    robot, base = ROBOTS["panda"], layout.LAYOUTS["box_stacking"]
+    before = fingerprint("box_stacking", robot)
+    monkeypatch.setitem(layout.LAYOUTS, "box_stacking", dataclasses.replace(
+        base, sim_time_step_s=0.002, sim_object_modulus_pa=9e6, sim_contact_approximation="sap"))
+    assert fingerprint("box_stacking", robot) == before
+    monkeypatch.setitem(layout.LAYOUTS, "box_stacking", dataclasses.replace(base, cells=base.cells + 0.01))
+    assert fingerprint("box_stacking", robot) != before
+
+
 def test_a_library_round_trips_and_one_from_another_world_is_not_used(tmp_path, monkeypatch):
     import tamp.experience as experience
     library = MotionLibrary()
