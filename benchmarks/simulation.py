@@ -6,7 +6,11 @@ before the next, and counts as a success when the simulated state is the one
 the task rules expect.  An episode stops at its first failure.
 
     .venv/bin/python benchmarks/simulation.py [--transitions 50] [--chain 5] [--seed 0] [--tasks ...] [--robot fr3]
-        [--baseline /path/to/old-checkout --repeats 1]
+        [--baseline /path/to/old-checkout --repeats 1] [--versus --time-step 0.0075 --object-modulus 5e6]
+
+`--versus --time-step S [--contact C] [--object-modulus PA]` simulates each action with the layout's physics
+and with those settings, one after the other in this process, and prints both with the wall-time ratio: the
+way to compare physics settings on this machine, whose speed drifts between processes.
 
 `--baseline DIR` runs, task by task, this script and DIR's own copy of it (a checkout of the code before, with
 its .venv) on the same episodes, each in a fresh process, one right after the other (the order alternating,
@@ -66,7 +70,15 @@ def main() -> int:
                         help="the objects' hydroelastic modulus in Pa (0: each task's layout's)")
     parser.add_argument("--baseline", help="a checkout of the code before (with .venv): its figures beside these")
     parser.add_argument("--repeats", type=int, default=1, help="with --baseline: runs of each code a task")
+    parser.add_argument("--versus", action="store_true",
+                        help="the layout's physics against the one --time-step/--contact/--object-modulus give, in "
+                             "this process: each action lowered once and simulated by both, alternating")
     args = parser.parse_args()
+    if args.versus:
+        if args.baseline or not (args.time_step or args.contact or args.object_modulus):
+            parser.error("--versus compares the layout's physics with other settings (--time-step, --contact, "
+                         "--object-modulus), without --baseline")
+        return _versus(args)
     if args.baseline and args.object_modulus:
         parser.error("--baseline runs the old script with these flags, which lacks --object-modulus")
     if args.baseline:
@@ -109,6 +121,73 @@ def main() -> int:
               f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)
+    return 0
+
+
+def _versus(args) -> int:
+    """Two physics settings on the same actions: each lowered once (from the layout's physics' outcome), both
+    simulations reset to the same poses, run one after the other in alternating order.  This machine's speed
+    drifts 10-50 % between runs minutes apart; action by action in one process, the drift falls on both."""
+    from scenes import layout
+    from scenes.rules import get_task
+    from tamp.execute import planning_scene
+    from tamp.lower import lower_action
+    from tamp.scene import poses_for_state
+    from tamp.simulate import Simulation, placement_error_m
+    from tamp.timing import build_trajectory
+    print("| task | physics | transitions | success | real-time factor | placement error median mm | max mm |")
+    print("|---|---|---|---|---|---|---|")
+    ratios = []
+    for task in args.tasks.split(","):
+        ours = layout.LAYOUTS[task]
+        _override_physics(task, args.time_step, args.contact, args.object_modulus)
+        theirs = layout.LAYOUTS[task]
+        layout.LAYOUTS[task] = ours
+        sims = []
+        for physics in (ours, theirs):          # each world is built from the layout in place when it is made
+            layout.LAYOUTS[task] = physics
+            sims.append(Simulation(task))
+        layout.LAYOUTS[task] = ours
+        scene, rules, rng = planning_scene(task, args.robot), get_task(task), np.random.default_rng(args.seed)
+        wall, sim_s, ok, errors = ([], []), [0.0, 0.0], [0, 0], ([], [])
+        done = 0
+        bar = tqdm(total=args.transitions, desc=task, unit="transition", file=sys.stderr)
+        while done < args.transitions:
+            start, actions = random_episode(task, rng, min(args.chain, args.transitions - done))
+            sims[0].reset(poses_for_state(task, start), scene.home)
+            sims[0].run(build_trajectory([], scene.home))
+            state, q = start, scene.home
+            for action in actions:
+                want, poses = rules.apply(state, action), sims[0].read().poses()
+                motion = lower_action(scene, poses, action, q)
+                done += 1
+                bar.update(1)
+                if not motion.ok:
+                    break
+                for i in ((0, 1) if done % 2 else (1, 0)):
+                    sims[i].reset(poses, q)
+                    t0 = time.perf_counter()
+                    outcome = sims[i].run(motion.trajectory)
+                    wall[i].append(time.perf_counter() - t0)
+                    sim_s[i] += outcome.sim_time_s
+                    ok[i] += outcome.state == want
+                    moved = next(r for r in outcome.readings if r.index == motion.object_index)
+                    if (error := placement_error_m(task, moved)) is not None:
+                        errors[i].append(1000 * error)
+                if sims[0].read().state != want:     # the episode goes on from the layout's physics' outcome
+                    break
+                state, q = want, motion.trajectory.q[-1]
+                if done >= args.transitions:
+                    break
+        bar.close()
+        for physics, i in ((ours, 0), (theirs, 1)):
+            print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation}, "
+                  f"{physics.sim_object_modulus_pa / 1e6:g} MPa{' (layout)' if i == 0 else ''} | {done} | "
+                  f"{100 * ok[i] / done:.1f} % | {sim_s[i] / sum(wall[i]):.2f} | {np.median(errors[i]):.1f} | "
+                  f"{np.max(errors[i]):.1f} |", flush=True)
+        ratios.append(f"{task} {sum(wall[1]) / sum(wall[0]):.2f} (per action, median "
+                      f"{np.median(np.array(wall[1]) / np.array(wall[0])):.2f})")
+    print("\nWall time of the other physics over the layout's, the same actions: " + "; ".join(ratios))
     return 0
 
 

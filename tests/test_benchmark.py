@@ -65,3 +65,21 @@ def test_a_baseline_runs_beside_this_code_in_alternating_order_and_its_row_is_re
     assert table_row(text, "shelf") == ["shelf", "3.1 %"] and table_row(text, "box_stacking")[1] == "4.23"
     with pytest.raises(ValueError):
         table_row(text, "box_manipulation")
+
+
+def test_two_physics_settings_simulate_the_same_actions_in_one_process():
+    """`simulation.py --versus`: the layout's physics and the settings given, both on every action, with the ratio."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    script = [sys.executable, str(root / "benchmarks/simulation.py"), "--tasks", "box_manipulation"]
+    r = subprocess.run(script + ["--transitions", "2", "--chain", "2", "--seed", "3", "--versus", "--time-step",
+                                 "0.005"], capture_output=True, text=True, cwd=root, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [line.split(" | ") for line in r.stdout.splitlines() if line.startswith("| box_manipulation")]
+    assert [row[1] for row in rows] == ["10 ms, lagged, 5 MPa (layout)", "5 ms, lagged, 5 MPa"], r.stdout
+    assert all(row[2] == "2" and row[3] == "100.0 %" for row in rows), r.stdout
+    assert float(r.stdout.split("layout's, the same actions: box_manipulation ")[1].split(" ")[0]) > 0, r.stdout
+    r = subprocess.run(script + ["--versus"], capture_output=True, text=True, cwd=root, timeout=60)
+    assert r.returncode == 2 and "--versus compares" in r.stderr
