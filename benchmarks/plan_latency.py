@@ -6,7 +6,8 @@ task the median wall time, and for the simulated plans the target (a quarter of 
 1 s), beside the same commands run by `--baseline DIR` (a checkout of the code before, with its own
 .venv) on the same images in the same run.
 
-    .venv/bin/python benchmarks/plan_latency.py [--pairs 5] [--seed 16000] [--baseline /tmp/old] [--tasks ...]
+    .venv/bin/python benchmarks/plan_latency.py [--pairs 5] [--seed 16000] [--baseline /tmp/old] [--repeats 1]
+        [--tasks ...]
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from tqdm import tqdm
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.baseline import alternating        # noqa: E402
 from benchmarks.plan_success import render          # noqa: E402
 from scenes.observe import Renderer                 # noqa: E402
 from scenes.rules import TASKS, get_task, reaches   # noqa: E402
@@ -48,8 +50,11 @@ def main() -> int:
     parser.add_argument("--pairs", type=int, default=5)
     parser.add_argument("--seed", type=int, default=16000)
     parser.add_argument("--baseline", help="a checkout of the code before (with .venv), timed on the same images")
+    parser.add_argument("--repeats", type=int, default=1, help="runs of each code a pair (with --baseline: "
+                        "the codes one after the other, the first alternating)")
     args = parser.parse_args()
     codes = {"now": ROOT} | ({"before": Path(args.baseline).resolve()} if args.baseline else {})
+    order = list(alternating(list(range(args.pairs)), args.repeats))
     rows = []
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -63,15 +68,16 @@ def main() -> int:
                 a, b = rng.choice(len(states), size=2, replace=False)
                 start = render(renderer, task, states[a], args.seed * 10 + 2 * k, tmp / f"{task}{k}s.png", rng)
                 goal = render(renderer, task, states[b], args.seed * 10 + 2 * k + 1, tmp / f"{task}{k}g.png", rng)
-                for who, code in codes.items():
+                for _, r, who in (step for step in order if step[0] == k and step[2] in codes):
                     for sim in (False, True):
-                        wall, doc = timed_plan(code, start, goal, tmp / f"{who}{task}{k}{sim}", sim)
+                        wall, doc = timed_plan(codes[who], start, goal, tmp / f"{who}{task}{k}{r}{sim}", sim)
                         times[who, sim].append(wall)
                         if who == "now" and sim and doc is not None:
                             motion.append(sum(m["duration_s"] for m in doc["motion"]))
                             correct += reaches(task, states[a], states[b], doc["actions"]) and doc["verdict"] == "success"
             rows.append((task, times, motion, correct))
-    print(f"{args.pairs} pairs a task (seed {args.seed}), one process each; median wall seconds")
+    print(f"{args.pairs} pairs a task (seed {args.seed}), {args.repeats} run(s) of each code a pair, one process "
+          f"each, the codes one after the other (the first alternating); median wall seconds")
     print("| task | --no-sim now | before | ratio | target | with simulation now | before | ratio | "
           "target (motion / 4 + 1 s) | simulated motion s | plans correct |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
