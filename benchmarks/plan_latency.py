@@ -76,8 +76,9 @@ def main() -> int:
                             motion.append(sum(m["duration_s"] for m in doc["motion"]))
                             correct += reaches(task, states[a], states[b], doc["actions"]) and doc["verdict"] == "success"
             rows.append((task, times, motion, correct))
+    beside = ", the codes one after the other (the first alternating)" if args.baseline else ""
     print(f"{args.pairs} pairs a task (seed {args.seed}), {args.repeats} run(s) of each code a pair, one process "
-          f"each, the codes one after the other (the first alternating); median wall seconds")
+          f"each{beside}; median wall seconds")
     print("| task | --no-sim now | before | ratio | target | with simulation now | before | ratio | "
           "target (motion / 4 + 1 s) | simulated motion s | plans correct |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
