@@ -99,19 +99,22 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     """
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
-    q_b = solve_ik(scene, X_b, [q_a], random_restarts=0, quick_first=True)
-    if q_b is not None and _follows_line(scene, [q_a, q_b], X_a, X_b) and scene.path_free_dense([q_a, q_b]):
-        return [q_a, q_b]
     p_a, p_b = X_a.translation(), X_b.translation()
-    # Two edges through the line's midpoint: a chord's distance from the line shrinks ~4x when halved, so most
-    # moves one edge cannot follow are followed by two (a shelf slot's 13 cm set-down and retreat otherwise took
-    # 9 IK steps and their checks).
-    X_m = RigidTransform(X_b.rotation(), (p_a + p_b) / 2)
-    q_m = solve_ik(scene, X_m, [q_a], random_restarts=0, quick_first=True)
-    q_b = None if q_m is None else solve_ik(scene, X_b, [q_m], random_restarts=0, quick_first=True)
-    if q_b is not None and _follows_line(scene, [q_a, q_m], X_a, X_m) and _follows_line(scene, [q_m, q_b], X_m, X_b) \
-            and scene.path_free_dense([q_a, q_m, q_b]):
-        return [q_a, q_m, q_b]
+    # One edge, else two through the line's midpoint: a chord's distance from the line shrinks ~4x when halved, so
+    # most moves one edge cannot follow are followed by two (a shelf slot's 13 cm set-down and retreat otherwise
+    # took 9 IK steps and their checks).
+    for pieces in (1, 2):
+        poses = [X_a, *[RigidTransform(X_b.rotation(), (p_a * (pieces - k) + p_b * k) / pieces)
+                        for k in range(1, pieces)], X_b]
+        path = [q_a]
+        for X_k in poses[1:]:
+            q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0, quick_first=True)
+            if q_k is None:
+                break
+            path.append(q_k)
+        if len(path) == len(poses) and all(_follows_line(scene, path[k - 1:k + 1], poses[k - 1], poses[k])
+                                           for k in range(1, len(path))) and scene.path_free_dense(path):
+            return path
     n = max(2, int(np.ceil(np.linalg.norm(p_b - p_a) / CARTESIAN_STEP_M)))
     path = [q_a]
     for k in range(1, n + 1):
