@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from scenes.layout import get_layout         # noqa: E402
+from scenes.layout import LAYOUTS, get_layout  # noqa: E402
 from scenes.rules import TASKS, get_task    # noqa: E402
 from tamp.execute import execute            # noqa: E402
 
@@ -46,14 +46,18 @@ def random_episode(task: str, rng, length: int):
     return start, actions
 
 
-def _override_physics(task: str, time_step: float, contact: str | None, modulus_pa: float = 0.0) -> None:
-    """Candidate physics settings, measured before they go into scenes/layout.py."""
+def _with_physics(base, time_step: float, contact: str | None, modulus_pa: float = 0.0):
+    """The layout `base` with candidate physics settings (0 / None: its own), measured before they go into
+    scenes/layout.py."""
     import dataclasses
-    from scenes import layout
-    base = layout.LAYOUTS[task]
-    layout.LAYOUTS[task] = dataclasses.replace(base, sim_time_step_s=time_step or base.sim_time_step_s,
-                                               sim_contact_approximation=contact or base.sim_contact_approximation,
-                                               sim_object_modulus_pa=modulus_pa or base.sim_object_modulus_pa)
+    return dataclasses.replace(base, sim_time_step_s=time_step or base.sim_time_step_s,
+                               sim_contact_approximation=contact or base.sim_contact_approximation,
+                               sim_object_modulus_pa=modulus_pa or base.sim_object_modulus_pa)
+
+
+def _physics_label(physics) -> str:
+    return (f"{physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation}, "
+            f"{physics.sim_object_modulus_pa / 1e6:g} MPa")
 
 
 def main() -> int:
@@ -88,7 +92,7 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|")
     for task in args.tasks.split(","):
         rng = np.random.default_rng(args.seed)
-        _override_physics(task, args.time_step, args.contact, args.object_modulus)
+        LAYOUTS[task] = _with_physics(LAYOUTS[task], args.time_step, args.contact, args.object_modulus)
         done = ok = 0
         sim_time = sim_wall = 0.0
         errors, failures = [], []
@@ -114,10 +118,8 @@ def main() -> int:
         bar.close()
         wall = time.perf_counter() - t0
         e = np.array(errors) * 1000
-        physics = get_layout(task)
-        print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation}, "
-              f"{physics.sim_object_modulus_pa / 1e6:g} MPa | {done} | "
-              f"{100 * ok / done:.1f} % | {sim_time / sim_wall:.2f} | "
+        print(f"| {task} | {_physics_label(get_layout(task))} | {done} | {100 * ok / done:.1f} % | "
+              f"{sim_time / sim_wall:.2f} | "
               f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)
@@ -128,8 +130,6 @@ def _versus(args) -> int:
     """Two physics settings on the same actions: each lowered once (from the layout's physics' outcome), both
     simulations reset to the same poses, run one after the other in alternating order.  This machine's speed
     drifts 10-50 % between runs minutes apart; action by action in one process, the drift falls on both."""
-    from scenes import layout
-    from scenes.rules import get_task
     from tamp.execute import planning_scene
     from tamp.lower import lower_action
     from tamp.scene import poses_for_state
@@ -139,15 +139,14 @@ def _versus(args) -> int:
     print("|---|---|---|---|---|---|---|")
     ratios = []
     for task in args.tasks.split(","):
-        ours = layout.LAYOUTS[task]
-        _override_physics(task, args.time_step, args.contact, args.object_modulus)
-        theirs = layout.LAYOUTS[task]
-        layout.LAYOUTS[task] = ours
-        sims = []
-        for physics in (ours, theirs):          # each world is built from the layout in place when it is made
-            layout.LAYOUTS[task] = physics
+        ours = LAYOUTS[task]
+        theirs = _with_physics(ours, args.time_step, args.contact, args.object_modulus)
+        sims = [Simulation(task)]
+        LAYOUTS[task] = theirs                  # a world is built from the layout in place when it is made
+        try:
             sims.append(Simulation(task))
-        layout.LAYOUTS[task] = ours
+        finally:
+            LAYOUTS[task] = ours
         scene, rules, rng = planning_scene(task, args.robot), get_task(task), np.random.default_rng(args.seed)
         wall, sim_s, ok, errors = ([], []), [0.0, 0.0], [0, 0], ([], [])
         done = 0
@@ -177,12 +176,9 @@ def _versus(args) -> int:
                 if sims[0].read().state != want:     # the episode goes on from the layout's physics' outcome
                     break
                 state, q = want, motion.trajectory.q[-1]
-                if done >= args.transitions:
-                    break
         bar.close()
         for physics, i in ((ours, 0), (theirs, 1)):
-            print(f"| {task} | {physics.sim_time_step_s * 1000:g} ms, {physics.sim_contact_approximation}, "
-                  f"{physics.sim_object_modulus_pa / 1e6:g} MPa{' (layout)' if i == 0 else ''} | {done} | "
+            print(f"| {task} | {_physics_label(physics)}{' (layout)' if i == 0 else ''} | {done} | "
                   f"{100 * ok[i] / done:.1f} % | {sim_s[i] / sum(wall[i]):.2f} | {np.median(errors[i]):.1f} | "
                   f"{np.max(errors[i]):.1f} |", flush=True)
         ratios.append(f"{task} {sum(wall[1]) / sum(wall[0]):.2f} (per action, median "
