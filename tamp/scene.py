@@ -27,12 +27,21 @@ FINGER_PADDING_M = 0.002    # the open fingers pass 4-7 mm beside the object the
 TRANSFER_PADDING_M = 0.012
 IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
-DENSE_STEP_RAD = 0.005      # the dense re-check of every finished path
+DENSE_STEP_RAD = 0.005      # a spline's samples for its dense re-check (then spaced by the gap below)
+# The dense re-check of every finished path spaces its configurations so that between two of them no point of the
+# arm, or of what it holds, moves more than GAP_M: twice the smallest padding (the fingers'), so nothing the
+# checker pads can be touched unseen between checks.  (0.005 rad in the joint that moves most, the rule before,
+# let points move up to 5.5 mm on the shelf while most moved under 2: benchmarks/sample_gaps.py.)
+GAP_M = 2 * FINGER_PADDING_M
+GAP_PROBE_RAD = 0.25        # a segment's corners are measured this often along it (at 0.5 rad, up to 1.23x low)
+CURVE_PROBE_RAD = 0.25      # a curve's corner velocities this often
+GAP_SAFETY = 1.2            # over the rates measured: on random segments the true one was up to 1.11x
 TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the panda_hand frame
 # A carried object stays upright within this: an RRT path is otherwise free to
 # turn a held pot upside down (seen: 138 deg), and what is turned over in two
 # pads can slip and land toppled, as it would spill in a real lab.
 CARRY_TILT_MAX_DEG = 30.0
+TILT_STEP_RAD = 0.02        # the finest a held object's tilt is tested along a path (near the limit)
 
 
 @dataclass(frozen=True)
@@ -129,12 +138,33 @@ class PlanningScene:
         # What lowering found before (IK seeds, candidate paths); `use_library=False` plans from scratch.
         self.library = load_library(task, robot) if use_library else MotionLibrary()
         self._held: tuple | None = None         # what the hand holds (index, X_HO as a hashable key)
+        self.holding: tuple | None = None       # ... as set_objects got it: (index, X_HO)
         self._held_up = None                    # the held object's up axis in the hand frame
         self._standing: dict[int, ObjectPose] | None = None
-        self.set_objects([])
         # IK and the TCP's pose on the arm alone (7 positions, not the checker's objects' too).
         self.arm_plant, self.arm_hand = _arm_plant()
         self.arm_context = self.arm_plant.CreateDefaultContext()
+        # The bounding-box corners of every colliding arm body (in its frame) and of each held copy (in the
+        # object's): how far they move between two checked configurations bounds every point's (gap_step).
+        inspector = self.world.scene_graph.model_inspector()
+        boxes = [(self.arm_plant.GetBodyByName(body.name()), _box_corners(self.plant, inspector, body))
+                 for body in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
+                 if self.plant.GetCollisionGeometriesForBody(body)]
+        self._arm_boxes = ([b for b, _ in boxes], np.array([c for _, c in boxes]))
+        self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
+        # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
+        # last when there is one, moves with the hand).
+        arm = self.arm_plant
+        joints = sorted((arm.get_joint(i) for i in arm.GetJointIndices(self.arm_hand.model_instance())
+                         if arm.get_joint(i).num_positions() == 1), key=lambda joint: joint.position_start())
+        boxed = [b.index() for b in self._arm_boxes[0]]
+        self._revolute = (np.array([boxed.index(j.child_body().index()) for j in joints]),
+                          np.array([j.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4() for j in joints]),
+                          np.array([j.revolute_axis() for j in joints]))
+        moved = [set(arm.GetBodiesKinematicallyAffectedBy([j.index()])) for j in joints]
+        self._outboard = np.array([[b in m for m in moved] for b in [*boxed, self.arm_hand.index()]], float)
+        self._boxes_holding = {None: self._arm_boxes}     # held key -> (bodies, their boxes' corners)
+        self.set_objects([])
 
     # --- what stands where -------------------------------------------------
     def set_objects(self, poses: list[ObjectPose], held: tuple[int, object] | None = None) -> None:
@@ -152,8 +182,23 @@ class PlanningScene:
             for index, joint in enumerate(self._held_joints):
                 joint.SetPose(self._placing, held[1] if key is not None and index == held[0] else self._X_held_away)
             self._q_env = self.plant.GetPositions(self._placing)
-            self._standing, self._held = standing, key
+            self._standing, self._held, self.holding = standing, key, held
+            if key not in self._boxes_holding:      # a lowering holds nothing, then one object, in turns
+                if len(self._boxes_holding) > 8:
+                    self._boxes_holding = {None: self._arm_boxes}
+                self._boxes_holding[key] = self._boxes_for(held)
+            self._boxes = self._boxes_holding[key]
         self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
+
+    def _boxes_for(self, held) -> tuple[list, np.ndarray]:
+        """The arm-plant bodies whose boxes bound the moving geometry, and the boxes' corners in their frames:
+        the arm's, and with `held` (index, X_HO) the held object's on the hand."""
+        bodies, corners = self._arm_boxes
+        if held is None:
+            return bodies, corners
+        X_HO = held[1].GetAsMatrix4()
+        corners_H = self._held_boxes[held[0]] @ X_HO[:3, :3].T + X_HO[:3, 3]
+        return [*bodies, self.arm_hand], np.concatenate([corners, corners_H[None]])
 
     def full(self, q) -> np.ndarray:
         """The checker's configuration: the arm at `q`, the objects where set_objects put them."""
@@ -178,46 +223,145 @@ class PlanningScene:
     def upright(self, q) -> bool:
         if self._held_up is None:
             return True
+        return bool(self._tilt(q) <= np.radians(CARRY_TILT_MAX_DEG))     # a Python bool: OMPL's validity test
+
+    def _tilt(self, q) -> float:
+        """How far (rad) the held object's up axis leans from the vertical at `q`."""
         R_WH = self.tcp_pose(q).rotation().matrix()      # the TCP frame is the hand's, shifted
-        return bool((R_WH @ self._held_up)[2] >= np.cos(np.radians(CARRY_TILT_MAX_DEG)))
+        return float(np.arccos(np.clip((R_WH @ self._held_up)[2], -1.0, 1.0)))
 
-    def path_free_dense(self, path, step: float = DENSE_STEP_RAD) -> bool:
-        """Every segment sampled so that no joint moves more than `step` rad between samples, endpoints included,
-        and a held object's tilt tested every 4 steps (it changes slowly).
+    def _upright_along(self, path) -> bool:
+        """The held object upright within CARRY_TILT_MAX_DEG all along `path`.
 
-        A segment longer than `step` goes to Drake's edge check, on every core (its step is the L2 joint
-        distance, so each segment gets the one that makes its samples `step` apart in the joint that moves most);
-        a run of a path already sampled that finely (a spline's dense samples) is checked as one batch, each
-        configuration once, instead of every one twice as the end of one edge and the start of the next."""
+        It turns with the hand, and the hand turns by at most the sum of the joints' turns (each turns it about
+        a unit axis), so from a configuration leaning by t nothing tips over before the joints have turned
+        CARRY_TILT_MAX_DEG - t between them: the next configuration tested lies there, or TILT_STEP_RAD on
+        near the limit (where the test before, every TILT_STEP_RAD in the joint that moves most, was as fine)."""
+        limit = np.radians(CARRY_TILT_MAX_DEG)
+        lengths = np.abs(np.diff(np.asarray(path), axis=0)).sum(axis=1)
+        ends = np.concatenate([[0.0], np.cumsum(lengths)])
+        at = 0.0
+        while True:
+            k = min(int(np.searchsorted(ends, at, side="right")) - 1, len(lengths) - 1)
+            t = (at - ends[k]) / lengths[k] if lengths[k] > 0 else 1.0
+            lean = self._tilt(path[k] + (path[k + 1] - path[k]) * min(t, 1.0))
+            if lean > limit:
+                return False
+            if at >= ends[-1]:
+                return True
+            at = min(at + max(limit - lean, TILT_STEP_RAD), ends[-1])
+
+    def path_free_dense(self, path, gap_m: float = GAP_M) -> bool:
+        """Collision-free at every configuration of `dense_samples(path, gap_m)`, and a held object upright all
+        along it (`_upright_along`).
+
+        A segment goes to Drake's edge check on every core (which stops at its first collision), given the L2
+        step that makes its samples those of `dense_samples`; a run of a spline's samples is checked as one
+        batch, each configuration once, instead of every one twice as the end of one edge and the start of the
+        next."""
         from pydrake.common import Parallelism
         path = [np.asarray(q, float) for q in path]
         if len(path) == 1:
             return self.free(path[0])
-        if self._held_up is not None and not all(self.upright(q) for q in _spaced(path, 4 * step)):
+        if self._held_up is not None and not self._upright_along(path):
             return False
         everywhere = Parallelism.Max()
-        batch = []                              # configurations not yet checked, in path order
-
-        def batch_free() -> bool:
-            free = all(self.checker.CheckConfigsCollisionFree(batch, everywhere)) if batch else True
-            batch.clear()
-            return free
-
         try:
-            for k, (qa, qb) in enumerate(zip(path[:-1], path[1:])):
-                largest = float(np.max(np.abs(qb - qa)))
-                if largest <= step:             # an edge checks its start: so does a run of samples, only first
-                    batch += [self.full(qa)] if k == 0 else []
-                    batch.append(self.full(qb))
-                    continue
-                if not batch_free():
+            for edge, configurations in self._dense_pieces(path, gap_m):
+                if edge:
+                    (qa, qb), n = configurations
+                    # a hair over L2 / n: Drake cuts the edge into ceil(L2 / step) pieces, n and not n + 1
+                    self.checker.set_edge_step_size(float(np.linalg.norm(qb - qa)) / n * (1 + 1e-9))
+                    free = self.checker.CheckEdgeCollisionFreeParallel(self.full(qa), self.full(qb), everywhere)
+                else:
+                    free = all(self.checker.CheckConfigsCollisionFree([self.full(q) for q in configurations],
+                                                                        everywhere))
+                if not free:
                     return False
-                self.checker.set_edge_step_size(step * float(np.linalg.norm(qb - qa)) / largest)
-                if not self.checker.CheckEdgeCollisionFreeParallel(self.full(qa), self.full(qb), everywhere):
-                    return False
-            return batch_free()
+            return True
         finally:
             self.checker.set_edge_step_size(EDGE_STEP_RAD)
+
+    def dense_samples(self, path, gap_m: float = GAP_M) -> list:
+        """The configurations the dense re-check tests along `path`, in order, each once: between two of them no
+        point of the arm, or of what it holds, moves more than `gap_m` (`gap_step`, piece by piece)."""
+        out = []
+        for edge, configurations in self._dense_pieces([np.asarray(q, float) for q in path], gap_m):
+            if edge:
+                (qa, qb), n = configurations
+                configurations = [qa + (qb - qa) * (k / n) for k in range(1 if out else 0, n + 1)]
+            out += configurations
+        return out
+
+    def _dense_pieces(self, path, gap_m: float):
+        """(True, ((qa, qb), n)) for each segment longer than DENSE_STEP_RAD, cut evenly into n pieces no longer
+        than its gap step (Drake's edge check tests both its ends), and (False, configurations) for each run of
+        shorter ones, spaced at its own; a run after the first leaves out its start, the piece before's end."""
+        for k, (samples, run) in enumerate(_runs(path, DENSE_STEP_RAD)):
+            step = self.gap_step(run, gap_m)
+            if samples:
+                yield False, _spaced(run, step)[0 if k == 0 else 1:]
+            else:
+                yield True, ((run[0], run[1]), max(1, int(np.ceil(float(np.max(np.abs(run[1] - run[0]))) / step))))
+
+    def gap_step(self, path, gap_m: float = GAP_M) -> float:
+        """The joint step (rad, in the joint that moves most) at which no point of the arm, or of what it holds,
+        moves more than `gap_m` along `path`: a straight segment [qa, qb], or a run of a curve's fine samples.
+
+        A point of a rigid body moves by an affine function of where it sits in the body, so no point inside a
+        box around the body moves farther than the box's farthest-moving corner: the fastest corner's rate (m a
+        rad) bounds every point's.  Along a segment it is measured by the corners' chords between
+        configurations GAP_PROBE_RAD apart.  Along a curve, whose heading turns, each fine step's rate is taken
+        at its own heading from the corners' velocities (each joint turns those outboard of it about its axis)
+        at either of the configurations CURVE_PROBE_RAD apart around it.  The step keeps a margin of
+        GAP_SAFETY."""
+        path = np.asarray(path, float)
+        if len(path) == 2:
+            heading = path[1] - path[0]
+            largest = float(np.max(np.abs(heading)))
+            m = int(np.ceil(largest / GAP_PROBE_RAD))
+            if m == 0:
+                return np.inf
+            corners = [self._corners_W(path[0] + heading * (k / m)) for k in range(m + 1)]
+            rate = max(float(np.max(np.linalg.norm(b - a, axis=1))) for a, b in zip(corners[:-1], corners[1:]))
+            rate *= m / largest
+        else:
+            turns = np.diff(path, axis=0)
+            largest = np.abs(turns).max(axis=1)
+            moving = np.flatnonzero(largest > 0)
+            if not len(moving):
+                return np.inf
+            headings = turns[moving] / largest[moving, None]
+            along = np.concatenate([[0.0], np.cumsum(largest)])
+            probes = [*np.searchsorted(along, np.arange(0.0, along[-1], CURVE_PROBE_RAD)), len(path) - 1]
+            speeds = np.array([np.linalg.norm(self._corner_jacobian(path[k]) @ headings.T, axis=1).max(axis=0)
+                               for k in probes])
+            before = np.searchsorted(np.asarray(probes[:-1]), moving, side="right") - 1      # each step's probes
+            steps = np.arange(len(moving))
+            rate = float(np.max(np.maximum(speeds[before, steps], speeds[before + 1, steps])))
+        return gap_m / (GAP_SAFETY * rate) if rate > 0 else np.inf
+
+    def _corners_W(self, q) -> np.ndarray:
+        """The corners of the arm's bodies' boxes, and of the held object's, in the world at `q`: (n, 3)."""
+        return self._box_pose(q)[0].reshape(-1, 3)
+
+    def _corner_jacobian(self, q) -> np.ndarray:
+        """d(box corners)/dq at `q`, (n, 3, 7): each joint turns the corners of the bodies outboard of it about
+        its axis."""
+        P, X = self._box_pose(q)
+        child, X_CM, axis = self._revolute             # each joint's frame on its child (a boxed body), its axis
+        X_WM = X[child] @ X_CM
+        axes = np.matmul(X_WM[:, :3, :3], axis[:, :, None])[:, :, 0]
+        velocity = _cross(axes[None, None], P[:, :, None, :] - X_WM[None, None, :, :3, 3])   # (b, 8, 7, 3)
+        velocity *= self._outboard[:len(P), None, :, None]
+        return velocity.reshape(-1, len(axes), 3).transpose(0, 2, 1)
+
+    def _box_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """The boxes' corners in the world at `q`, (bodies, 8, 3), and their bodies' poses, (bodies, 4, 4)."""
+        bodies, corners = self._boxes
+        self.arm_plant.SetPositions(self.arm_context, np.asarray(q, float))
+        X = np.array([self.arm_plant.EvalBodyPoseInWorld(self.arm_context, b).GetAsMatrix4() for b in bodies])
+        return np.matmul(corners, X[:, :3, :3].transpose(0, 2, 1)) + X[:, None, :3, 3], X
 
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):
@@ -247,6 +391,67 @@ def _arm_plant():
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("panda_link0", panda), RigidTransform())
     plant.Finalize()
     return plant, plant.GetBodyByName("panda_hand", panda)
+
+
+def body_points(plant, inspector, body) -> np.ndarray:
+    """Points of `body`'s collision geometry in its frame, (n, 3): a mesh's convex hull's vertices, a box's
+    corners, 32 points around each rim of a cylinder or capsule (and a capsule's tips), a sphere's poles."""
+    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
+    ring = np.linspace(0, 2 * np.pi, 32, endpoint=False)
+    circle = np.stack([np.cos(ring), np.sin(ring), np.zeros_like(ring)], axis=1)
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    points = []
+    for geometry in plant.GetCollisionGeometriesForBody(body):
+        shape = inspector.GetShape(geometry)
+        if isinstance(shape, (Mesh, Convex)):
+            hull = shape.GetConvexHull()
+            local = np.array([hull.vertex(i) for i in range(hull.num_vertices())])
+        elif isinstance(shape, Box):
+            local = _corners(-shape.size() / 2, shape.size() / 2)
+        elif isinstance(shape, Cylinder):
+            local = np.vstack([shape.radius() * circle + [0, 0, z] for z in (-shape.length() / 2, shape.length() / 2)])
+        elif isinstance(shape, Capsule):
+            h = shape.length() / 2
+            local = np.vstack([shape.radius() * circle + [0, 0, z] for z in (-h, h)] +
+                              [[[0, 0, h + shape.radius()], [0, 0, -h - shape.radius()]]])
+        elif isinstance(shape, Sphere):
+            local = shape.radius() * axes
+        elif isinstance(shape, Ellipsoid):
+            local = axes * [shape.a(), shape.b(), shape.c()]
+        else:
+            raise TypeError(f"no points for a {type(shape).__name__} on {body.name()}")
+        X_BG = inspector.GetPoseInFrame(geometry).GetAsMatrix4()
+        points.append(local @ X_BG[:3, :3].T + X_BG[:3, 3])
+    return np.vstack(points)
+
+
+def _box_corners(plant, inspector, body) -> np.ndarray:
+    """The 8 corners, in `body`'s frame, of a box around all of its collision geometry."""
+    points = body_points(plant, inspector, body)
+    return _corners(points.min(axis=0), points.max(axis=0))
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b over the last axis, broadcast (numpy's cross is ~5x slower on these small arrays)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def _corners(lo, hi) -> np.ndarray:
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+
+
+def _runs(path: list, fine: float) -> list:
+    """`path` cut into its segments longer than `fine` (False, [qa, qb]) and the runs of shorter ones between
+    them (True, their configurations), in order; consecutive pieces share their end configuration."""
+    runs = []
+    for qa, qb in zip(path[:-1], path[1:]):
+        short = float(np.max(np.abs(qb - qa))) <= fine
+        if short and runs and runs[-1][0]:
+            runs[-1][1].append(qb)
+        else:
+            runs.append((short, [qa, qb]))
+    return runs
 
 
 def _spaced(path: list, spacing: float) -> list:

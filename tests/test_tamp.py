@@ -10,7 +10,7 @@ from conftest import ROOT
 from scenes.rules import Action, BadState, get_task
 from tamp.execute import check_sequence, execute, planning_scene
 from tamp.lower import lower_action
-from tamp.scene import PADDING_M, TRANSFER_PADDING_M, PlanningScene, poses_for_state
+from tamp.scene import DENSE_STEP_RAD, PADDING_M, TRANSFER_PADDING_M, PlanningScene, poses_for_state
 from tamp.simulate import Faults
 from scenes.robots import PANDA
 from tamp.timing import SAMPLE_DT
@@ -67,12 +67,12 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     assert {s[0] for s in moves} >= {"to_pregrasp", "approach", "transfer", "to_home"}
     for name, method, path, model in moves:
         scene.set_objects(*models[model])
-        assert scene.path_free_dense(path, step=0.002), f"{name} ({method}) collides in model {model}"
+        assert scene.path_free_dense(path, gap_m=0.001), f"{name} ({method}) collides in model {model}"
     # The carried transfer keeps the wider clearance when a path with it exists (it does in these cases).
     transfer = next(s for s in moves if s[0] == "transfer")
     scene.set_objects(*models["held"])
     scene.set_hand_padding(TRANSFER_PADDING_M)
-    assert scene.path_free_dense(transfer[2], step=0.002)
+    assert scene.path_free_dense(transfer[2], gap_m=0.001)
     lowering = planning_scene(task)             # the scene execute() lowered in: its padding is back
     assert lowering.checker.GetPaddingBetween(lowering.hand, lowering.plant.world_body()) == PADDING_M
     # The timed samples themselves, each segment's in its collision model, pass the dense re-check, and stay
@@ -85,7 +85,7 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
             continue                                   # a gripper step: the arm holds still
         scene.set_objects(*models[segment[3]])
         samples = traj.q[int(round(t0 / SAMPLE_DT)):int(round(t1 / SAMPLE_DT)) + 1]
-        assert scene.path_free_dense(list(samples), step=0.002), f"the timed {name} collides"
+        assert scene.path_free_dense(list(samples), gap_m=0.001), f"the timed {name} collides"
     assert np.all(traj.q >= scene.lower - 1e-9) and np.all(traj.q <= scene.upper + 1e-9)
     assert np.all(np.abs(traj.v) <= 0.9 * PANDA.limits("v") + 1e-9)
     assert np.allclose(np.diff(traj.t), SAMPLE_DT)
@@ -218,9 +218,10 @@ def test_replay_html_draws_the_scene_in_headless_chromium(executions, tmp_path):
     assert warm > 0.02, f"only {warm:.3%} of the screenshot shows the table or objects"
 
 
-def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds():
-    """path_free_dense stops at the first collision (Drake's edge check); it must agree with checking every
-    config at the same step, in both directions and with an end in collision."""
+def test_the_dense_check_finds_every_collision_that_checking_each_of_its_samples_finds():
+    """path_free_dense stops at the first collision (Drake's edge check, given the step that makes its samples
+    dense_samples'); it must agree with checking every configuration dense_samples lists, in both directions,
+    with an end in collision, and along a finely sampled path."""
     task = "shelf_arrangement"
     scene = planning_scene(task)
     scene.set_objects(poses_for_state(task, "11110000"))
@@ -229,15 +230,51 @@ def test_the_dense_check_finds_every_collision_that_checking_each_sample_finds()
     for _ in range(150):
         qa = rng.uniform(scene.lower, scene.upper)
         qb = np.clip(qa + rng.normal(0, 0.3, 7), scene.lower, scene.upper)
-        n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.005))
-        every = all(scene.collision_free(qa + (qb - qa) * t) for t in np.linspace(0, 1, n + 1))
+        every = all(scene.collision_free(q) for q in scene.dense_samples([qa, qb]))
         assert scene.path_free_dense([qa, qb]) == every == scene.path_free_dense([qb, qa])
-        fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]     # a path sampled as finely as the step
-        assert scene.path_free_dense(fine) == every == scene.path_free_dense(fine[::-1])
+        n = int(np.ceil(np.max(np.abs(qb - qa)) / 0.004))
+        fine = [qa + (qb - qa) * t for t in np.linspace(0, 1, n + 1)]     # a path sampled finer than the step
+        for path in (fine, fine[::-1]):
+            assert scene.path_free_dense(path) == all(scene.collision_free(q) for q in scene.dense_samples(path))
         verdicts.add(every)
         if not scene.collision_free(qb):
             assert not scene.path_free_dense([qa, qb]) and not scene.path_free_dense([qb])
     assert verdicts == {True, False}        # both kinds of segment were met
+    scene.set_objects(poses_for_state(task, CASES[task][0]))
+
+
+def test_between_two_checked_configurations_no_point_of_the_arm_or_what_it_holds_moves_more_than_the_gap():
+    """dense_samples spaces a path so that no point of the collision geometry (meshes' hull vertices, boxes'
+    corners, rims) moves more than GAP_M from one checked configuration to the next: straight segments short
+    and long, a spline's fine samples, with and without an object in the hand; and far fewer configurations
+    than a fixed joint step would need where only the wrist turns."""
+    from pydrake.math import RigidTransform
+    from benchmarks.sample_gaps import collision_points, largest_moves
+    from tamp.grasps import grasps_for
+    from tamp.scene import GAP_M, TCP_IN_HAND
+    from tamp.timing import path_curves
+    task = "shelf_arrangement"
+    scene = planning_scene(task)
+    points, rng, worst, splines = collision_points(scene), np.random.default_rng(11), 0.0, 0
+    for held in (None, 1):
+        holding = None if held is None else (held, RigidTransform(TCP_IN_HAND) @ grasps_for(task, held)[0].X_OT.inverse())
+        scene.set_objects([], holding)
+        for scale in (0.05, 0.4, 1.5):
+            qa = rng.uniform(scene.lower + 0.2, scene.upper - 0.2)
+            qb = np.clip(qa + rng.normal(0, scale, 7), scene.lower, scene.upper)
+            bend = rng.normal(0, 1, 7)
+            bend *= 0.004 / np.max(np.abs(bend))        # a gentle bend: the path's one curve is a spline
+            waypoints = [qa + (qb - qa) * t + bend * np.sin(np.pi * t) for t in np.linspace(0, 1, 5)]
+            spline = next((c for c in path_curves(waypoints) if not c.straight), None)
+            paths = [waypoints[:2], waypoints] + ([spline.dense(DENSE_STEP_RAD)] if spline is not None else [])
+            splines += spline is not None
+            for path in paths:
+                moves = largest_moves(scene, points, scene.dense_samples(path), holding)
+                worst = max(worst, float(moves.max()))
+    assert 0.5 * GAP_M < worst <= GAP_M and splines >= 2
+    wrist = scene.home.copy()
+    wrist[6] += 1.0
+    assert len(scene.dense_samples([scene.home, wrist])) < 0.5 * 1.0 / DENSE_STEP_RAD
     scene.set_objects(poses_for_state(task, CASES[task][0]))
 
 
