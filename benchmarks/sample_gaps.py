@@ -49,20 +49,20 @@ def samples_before(path) -> list:
     return out
 
 
-def collision_points(scene: PlanningScene) -> list:
-    """(arm-plant body, its collision points in its frame) for each colliding arm body, and each held copy's
-    points (in the held object's frame) last."""
+def collision_points(scene: PlanningScene) -> tuple[list, list]:
+    """[(arm-plant body, its collision points in its frame)] for each colliding arm body, and [each held copy's
+    points in the object's frame]."""
     plant, inspector = scene.plant, scene.world.scene_graph.model_inspector()
     arm = [(scene.arm_plant.GetBodyByName(body.name()), body_points(plant, inspector, body))
            for body in (plant.get_body(i) for i in plant.GetBodyIndices(scene.world.panda))
            if plant.GetCollisionGeometriesForBody(body)]
-    return arm + [body_points(plant, inspector, copy) for copy in scene.world.held]
+    return arm, [body_points(plant, inspector, copy) for copy in scene.world.held]
 
 
-def largest_moves(scene: PlanningScene, points: list, configurations: list, holding) -> np.ndarray:
-    """For each pair of consecutive configurations, the largest move of any collision point of the arm (and of
-    the held object: `holding` = (index, X_HO) or None), in metres."""
-    arm, copies = [p for p in points if isinstance(p, tuple)], [p for p in points if not isinstance(p, tuple)]
+def largest_moves(scene: PlanningScene, points: tuple, configurations: list, holding) -> np.ndarray:
+    """For each pair of consecutive configurations, the largest move of any collision point (`collision_points`)
+    of the arm, and of the held object (`holding` = (index, X_HO) or None), in metres."""
+    arm, copies = points
     previous, moves = None, []
     for q in configurations:
         scene.arm_plant.SetPositions(scene.arm_context, q)
