@@ -163,7 +163,6 @@ class PlanningScene:
                           np.array([j.revolute_axis() for j in joints]))
         moved = [set(arm.GetBodiesKinematicallyAffectedBy([j.index()])) for j in joints]
         self._outboard = np.array([[b in m for m in moved] for b in [*boxed, self.arm_hand.index()]], float)
-        self._boxes_holding = {None: self._arm_boxes}     # held key -> (bodies, their boxes' corners)
         self.set_objects([])
 
     # --- what stands where -------------------------------------------------
@@ -183,11 +182,7 @@ class PlanningScene:
                 joint.SetPose(self._placing, held[1] if key is not None and index == held[0] else self._X_held_away)
             self._q_env = self.plant.GetPositions(self._placing)
             self._standing, self._held, self.holding = standing, key, held
-            if key not in self._boxes_holding:      # a lowering holds nothing, then one object, in turns
-                if len(self._boxes_holding) > 8:
-                    self._boxes_holding = {None: self._arm_boxes}
-                self._boxes_holding[key] = self._boxes_for(held)
-            self._boxes = self._boxes_holding[key]
+            self._boxes = self._boxes_for(held)
         self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
 
     def _boxes_for(self, held) -> tuple[list, np.ndarray]:
