@@ -1,11 +1,12 @@
-"""How far any point of the arm, or of what it holds, moves between two configurations the dense re-check tests.
+"""How far each body of the arm, or what it holds, moves between two configurations the dense re-check tests.
 
 Every legal directed transition of each task is lowered from poses with the simulation's noise, and every path
-the dense re-check tests is kept.  On each, the largest move of any point of the collision geometry
-(`tamp.scene.body_points`: a mesh's hull vertices, a primitive's corners and rims) between consecutive checked
-configurations is measured, under today's rule (`PlanningScene.dense_samples`: at most GAP_M) and under the rule
-before it (every 0.005 rad in the joint that moves most, a spline's samples as they are), with the number of
-configurations each would check (every one of the path, also where a check stops at a collision).
+the dense re-check tests is kept, with the paddings in force then.  On each, the largest move of any point of
+each body's collision geometry (`tamp.scene.body_points`: a mesh's hull vertices, a primitive's corners and
+rims) between consecutive checked configurations is measured against that body's gap (`PlanningScene.box_gaps`:
+twice its padding), under today's rule (`PlanningScene.dense_samples`) and under the rule before it (every body
+within the fingers' 4 mm gap, `gap_m=UNIFORM_GAP_M`), with the number of configurations each would check
+(every one of the path, also where a check stops at a collision).
 
     .venv/bin/python benchmarks/sample_gaps.py [--tasks box_manipulation,...] [--limit N] [--seed 5]
 """
@@ -23,30 +24,21 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.motion_planning import directed_transitions, noisy     # noqa: E402
 from scenes.rules import TASKS                                         # noqa: E402
 from tamp.lower import lower_action                                    # noqa: E402
-from tamp.scene import GAP_M, PlanningScene, body_points, poses_for_state   # noqa: E402
+from tamp.scene import FINGER_PADDING_M, GAP_PER_PADDING, PlanningScene, body_points, poses_for_state   # noqa: E402
 
-JOINT_STEP_BEFORE_RAD = 0.005
+UNIFORM_GAP_M = GAP_PER_PADDING * FINGER_PADDING_M      # the rule before: every body within the fingers' gap
 
 
 class RecordingScene(PlanningScene):
-    """A planning scene that keeps every path it checks densely, with what the hand held then."""
+    """A planning scene that keeps every path it checks densely, with what the hand held and the paddings then."""
 
     def __init__(self, task: str):
         super().__init__(task)
         self.checked = []
 
     def path_free_dense(self, path, *args, **kwargs) -> bool:
-        self.checked.append(([np.asarray(q, float) for q in path], self.holding))
+        self.checked.append(([np.asarray(q, float) for q in path], self.holding, self.paddings))
         return super().path_free_dense(path, *args, **kwargs)
-
-
-def samples_before(path) -> list:
-    """The configurations the rule before checked: each segment longer than the step cut evenly at it."""
-    out = [path[0]]
-    for qa, qb in zip(path[:-1], path[1:]):
-        n = max(1, int(np.ceil(float(np.max(np.abs(qb - qa))) / JOINT_STEP_BEFORE_RAD)))
-        out += [qa + (qb - qa) * (k / n) for k in range(1, n + 1)]
-    return out
 
 
 def collision_points(scene: PlanningScene) -> tuple[list, list]:
@@ -61,7 +53,8 @@ def collision_points(scene: PlanningScene) -> tuple[list, list]:
 
 def largest_moves(scene: PlanningScene, points: tuple, configurations: list, holding) -> np.ndarray:
     """For each pair of consecutive configurations, the largest move of any collision point (`collision_points`)
-    of the arm, and of the held object (`holding` = (index, X_HO) or None), in metres."""
+    of each arm body, then of the held object (`holding` = (index, X_HO) or None), in metres: (pairs, bodies), the
+    bodies in the order of `PlanningScene.box_gaps`."""
     arm, copies = points
     previous, moves = None, []
     for q in configurations:
@@ -70,14 +63,13 @@ def largest_moves(scene: PlanningScene, points: tuple, configurations: list, hol
         for body, local in arm:
             X = scene.arm_plant.EvalBodyPoseInWorld(scene.arm_context, body)
             world.append(local @ X.rotation().matrix().T + X.translation())
-            if holding is not None and body.index() == scene.arm_hand.index():
-                X_WO = (X @ holding[1]).GetAsMatrix4()
-                world.append(copies[holding[0]] @ X_WO[:3, :3].T + X_WO[:3, 3])
-        world = np.vstack(world)
+        if holding is not None:
+            X_WO = (scene.arm_plant.EvalBodyPoseInWorld(scene.arm_context, scene.arm_hand) @ holding[1]).GetAsMatrix4()
+            world.append(copies[holding[0]] @ X_WO[:3, :3].T + X_WO[:3, 3])
         if previous is not None:
-            moves.append(float(np.max(np.linalg.norm(world - previous, axis=1))))
+            moves.append([float(np.max(np.linalg.norm(a - b, axis=1))) for a, b in zip(world, previous)])
         previous = world
-    return np.array(moves)
+    return np.array(moves).reshape(-1, len(arm) + (holding is not None))
 
 
 def main() -> int:
@@ -86,30 +78,39 @@ def main() -> int:
     parser.add_argument("--limit", type=int, default=0, help="first N transitions per task (0: all)")
     parser.add_argument("--seed", type=int, default=5, help="of the pose noise (3 mm, 2 deg)")
     args = parser.parse_args()
-    print(f"Largest move of any collision point between two checked configurations (pose noise seed {args.seed}); "
-          f"today's rule keeps it within {1000 * GAP_M:.1f} mm")
-    print("| task | transitions | paths | configurations now | before | ratio | largest move now: median / p99 / "
-          "max mm | before: median / p99 / max mm | moves over the bound now | before |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print(f"Largest move of any collision point of each body between two checked configurations, as a share of "
+          f"that body's gap (twice its padding then; pose noise seed {args.seed}); the rule before kept every body "
+          f"within {1000 * UNIFORM_GAP_M:.0f} mm")
+    print("| task | transitions | paths | configurations now | before | ratio | largest move / gap now: median / "
+          "p99 / max | moves over their gap now | before | largest move now: max mm | before: max mm |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for task in args.tasks.split(","):
         scene, rng = RecordingScene(task), np.random.default_rng(args.seed)
         points = collision_points(scene)
         cases = directed_transitions(task)[:args.limit or None]
-        now, before = [], []
+        shares, shares_before, largest, largest_before, counts = [], [], [], [], [0, 0]
         for state, action in tqdm(cases, desc=task, unit="transition", file=sys.stderr):
             poses = [noisy(p, rng, 0.003, np.radians(2)) for p in poses_for_state(task, state)]
             scene.checked.clear()
             lower_action(scene, poses, action, scene.home)
-            for path, holding in scene.checked:
-                if len(path) > 1:
-                    scene.set_objects(poses, holding)       # the held object's box, as when the path was checked
-                    now.append(largest_moves(scene, points, scene.dense_samples(path), holding))
-                    before.append(largest_moves(scene, points, samples_before(path), holding))
-        a, b = 1000 * np.concatenate(now), 1000 * np.concatenate(before)
-        figures = (lambda x: f"{np.median(x):.2f} / {np.percentile(x, 99):.2f} / {x.max():.2f}")
-        print(f"| {task} | {len(cases)} | {len(now)} | {len(a) + len(now)} | {len(b) + len(before)} | "
-              f"{(len(a) + len(now)) / (len(b) + len(before)):.2f} | {figures(a)} | {figures(b)} | "
-              f"{np.mean(a > 1000 * GAP_M):.2%} | {np.mean(b > 1000 * GAP_M):.2%} |", flush=True)
+            for path, holding, paddings in scene.checked:
+                if len(path) == 1:
+                    continue
+                scene.set_objects(poses, holding)       # the held object's box and the paddings, as when checked
+                scene.set_hand_padding(*paddings)
+                gaps = scene.box_gaps()
+                for samples, kept, top in ((scene.dense_samples(path), shares, largest),
+                                           (scene.dense_samples(path, UNIFORM_GAP_M), shares_before, largest_before)):
+                    moves = largest_moves(scene, points, samples, holding)
+                    kept.append((moves / gaps).max(axis=1))
+                    top.append(moves.max(axis=1))
+                    counts[kept is shares_before] += len(samples)
+                scene.set_hand_padding()
+        a, b = np.concatenate(shares), np.concatenate(shares_before)
+        print(f"| {task} | {len(cases)} | {len(shares)} | {counts[0]} | {counts[1]} | {counts[0] / counts[1]:.2f} | "
+              f"{np.median(a):.2f} / {np.percentile(a, 99):.2f} / {a.max():.2f} | {np.mean(a > 1):.2%} | "
+              f"{np.mean(b > 1):.2%} | {1000 * np.concatenate(largest).max():.2f} | "
+              f"{1000 * np.concatenate(largest_before).max():.2f} |", flush=True)
     return 0
 
 

@@ -27,7 +27,8 @@ from tamp.grasps import (RELEASE_HEIGHT_M, SUPPORT_CLEAR_M, Approach, Grasp, app
                          grasps_for)
 from tamp.ik import random_seeds, solve_ik
 from tamp.motion import free_curves, plan_path
-from tamp.scene import TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene, cell_pose
+from tamp.scene import (FINGER_PADDING_M, PADDING_M, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene,
+                        cell_pose)
 from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
@@ -219,15 +220,15 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
-        result, vias = None, library.vias(target.index, pick, drop, grasp.name, seg, state)
-        if seg == "transfer":     # wider clearance when a path keeps it (ends in collision fail at once)
-            scene.set_hand_padding(TRANSFER_PADDING_M)
+        vias = library.vias(target.index, pick, drop, grasp.name, seg, state)
+        for hand_m, fingers_m in free_move_paddings(seg):
+            scene.set_hand_padding(hand_m, fingers_m)
             try:
                 result = plan_path(scene, qa, qb, vias=vias)
             finally:
                 scene.set_hand_padding()
-        if result is None or result.path is None:
-            result = plan_path(scene, qa, qb, vias=vias)
+            if result.path is not None:
+                break
         if result.path is None:
             return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
         paths[seg] = (result.method, result.path)
@@ -246,6 +247,15 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     curves = {seg: move_curves.get(seg) or checked_curves(scene, path, models[model])
               for seg, _, path, model in segments if path is not None}
     return (segments, curves), ""
+
+
+def free_move_paddings(move: str) -> list[tuple[float, float]]:
+    """The (hand, fingers) paddings a free move is planned with, the first that gives a path (ends in collision
+    fail at once): the carried transfer keeps TRANSFER_PADDING_M when a path does; the fingers keep the hand's
+    when a path does (they need their own thin one only on the straight moves beside the object they squeeze),
+    which lets the dense re-check's gaps (twice the padding) grow from 4 to 10 mm."""
+    hands = (TRANSFER_PADDING_M, PADDING_M) if move == "transfer" else (PADDING_M,)
+    return [(hand_m, fingers_m) for hand_m in hands for fingers_m in (hand_m, FINGER_PADDING_M)]
 
 
 def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:

@@ -28,14 +28,17 @@ TRANSFER_PADDING_M = 0.012
 IK_DISTANCE_M = 0.001       # extra minimum distance IK keeps on top of the padding (pads-bowl: 7 mm)
 EDGE_STEP_RAD = 0.02        # edge checks: the checker's interpolation step
 DENSE_STEP_RAD = 0.005      # a spline's samples for its dense re-check (then spaced by the gap below)
-# The dense re-check of every finished path spaces its configurations so that between two of them no point of the
-# arm, or of what it holds, moves more than GAP_M: twice the smallest padding (the fingers'), so nothing the
-# checker pads can be touched unseen between checks.  (0.005 rad in the joint that moves most, the rule before,
-# let points move up to 5.5 mm on the shelf while most moved under 2: benchmarks/sample_gaps.py.)
-GAP_M = 2 * FINGER_PADDING_M
+# The dense re-check of every finished path spaces its configurations so that between two of them no point of a
+# body of the arm, or of what it holds, moves more than GAP_PER_PADDING times the padding that body keeps from the
+# environment then (the fingers' 2 mm: 4 mm; the arm's 5 mm: 10 mm), so nothing the checker pads can be touched
+# unseen between checks.  (0.005 rad in the joint that moves most, the rule before, let points move up to 6.6 mm
+# while most moved under 2: benchmarks/sample_gaps.py.)
+GAP_PER_PADDING = 2.0
 GAP_PROBE_RAD = 0.25        # a segment's corners are measured this often along it (at 0.5 rad, up to 1.23x low)
 CURVE_PROBE_RAD = 0.25      # a curve's corner velocities this often
 GAP_SAFETY = 1.2            # over the rates measured: on random segments the true one was up to 1.11x
+FINGERS = ("panda_leftfinger", "panda_rightfinger")
+_PADDED = ("arm", "hand", "fingers")       # the paddings a body keeps: PADDING_M, the hand's, the fingers'
 TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the panda_hand frame
 # A carried object stays upright within this: an RRT path is otherwise free to
 # turn a held pot upside down (seen: 138 deg), and what is turned over in two
@@ -107,9 +110,8 @@ class PlanningScene:
             edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0,
             implicit_context_parallelism=Parallelism.Max())
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
-        for finger in ("panda_leftfinger", "panda_rightfinger"):
-            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(
-                self.plant.GetBodyByName(finger, self.world.panda).index(), FINGER_PADDING_M)
+        self._fingers = [self.plant.GetBodyByName(finger, self.world.panda) for finger in FINGERS]
+        self.set_hand_padding()
         # A held copy collides with what a shape on the hand would: not the hand, nor what the hand may touch
         # (the SRDF's pairs), nor the other copies (all hang at one spot far away).
         # (one matrix for all: a filter set pair by pair costs ~1 ms with two contexts)
@@ -150,7 +152,10 @@ class PlanningScene:
         boxes = [(self.arm_plant.GetBodyByName(body.name()), _box_corners(self.plant, inspector, body))
                  for body in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
                  if self.plant.GetCollisionGeometriesForBody(body)]
-        self._arm_boxes = ([b for b, _ in boxes], np.array([c for _, c in boxes]))
+        # Which padding each box keeps (_PADDED: the arm's, the hand's, the fingers'); a held object's, the hand's.
+        roles = np.array([_PADDED.index("hand") if b.name() == "panda_hand" else
+                          _PADDED.index("fingers") if b.name() in FINGERS else _PADDED.index("arm") for b, _ in boxes])
+        self._arm_boxes = ([b for b, _ in boxes], np.array([c for _, c in boxes]), roles)
         self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
         # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
         # last when there is one, moves with the hand).
@@ -185,15 +190,21 @@ class PlanningScene:
             self._boxes = self._boxes_for(held)
         self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
 
-    def _boxes_for(self, held) -> tuple[list, np.ndarray]:
-        """The arm-plant bodies whose boxes bound the moving geometry, and the boxes' corners in their frames:
-        the arm's, and with `held` (index, X_HO) the held object's on the hand."""
-        bodies, corners = self._arm_boxes
+    def _boxes_for(self, held) -> tuple[list, np.ndarray, np.ndarray]:
+        """The arm-plant bodies whose boxes bound the moving geometry, the boxes' corners in their frames, and
+        which padding each keeps: the arm's, and with `held` (index, X_HO) the held object's on the hand."""
+        bodies, corners, roles = self._arm_boxes
         if held is None:
-            return bodies, corners
+            return bodies, corners, roles
         X_HO = held[1].GetAsMatrix4()
         corners_H = self._held_boxes[held[0]] @ X_HO[:3, :3].T + X_HO[:3, 3]
-        return [*bodies, self.arm_hand], np.concatenate([corners, corners_H[None]])
+        return ([*bodies, self.arm_hand], np.concatenate([corners, corners_H[None]]),
+                np.append(roles, _PADDED.index("hand")))
+
+    def box_gaps(self) -> np.ndarray:
+        """How far each box (`_boxes`: the arm's bodies', then a held object's) may move between two checked
+        configurations: GAP_PER_PADDING times the padding it keeps from the environment now."""
+        return GAP_PER_PADDING * np.array([PADDING_M, *self.paddings])[self._boxes[2]]
 
     def full(self, q) -> np.ndarray:
         """The checker's configuration: the arm at `q`, the objects where set_objects put them."""
@@ -201,10 +212,14 @@ class PlanningScene:
         x[self._arm] = q
         return x
 
-    def set_hand_padding(self, padding_m: float = PADDING_M) -> None:
-        """Clearance the hand (and a held object) keeps from the environment in every check."""
+    def set_hand_padding(self, padding_m: float = PADDING_M, fingers_m: float = FINGER_PADDING_M) -> None:
+        """Clearance the hand (and a held object), and the fingers, keep from the environment in every check (the
+        rest of the arm keeps PADDING_M); the dense re-check's gaps follow."""
         for body in [self.hand, *self.world.held]:
             self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
+        for body in self._fingers:
+            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), fingers_m)
+        self.paddings = (padding_m, fingers_m)
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
@@ -246,7 +261,7 @@ class PlanningScene:
                 return True
             at = min(at + max(limit - lean, TILT_STEP_RAD), ends[-1])
 
-    def path_free_dense(self, path, gap_m: float = GAP_M) -> bool:
+    def path_free_dense(self, path, gap_m: float | None = None) -> bool:
         """Collision-free at every configuration of `dense_samples(path, gap_m)`, and a held object upright all
         along it (`_upright_along`).
 
@@ -277,9 +292,10 @@ class PlanningScene:
         finally:
             self.checker.set_edge_step_size(EDGE_STEP_RAD)
 
-    def dense_samples(self, path, gap_m: float = GAP_M) -> list:
+    def dense_samples(self, path, gap_m: float | None = None) -> list:
         """The configurations the dense re-check tests along `path`, in order, each once: between two of them no
-        point of the arm, or of what it holds, moves more than `gap_m` (`gap_step`, piece by piece)."""
+        point of a body of the arm, or of what it holds, moves more than its gap (`box_gaps`), or than `gap_m`
+        when given (`gap_step`, piece by piece)."""
         out = []
         for edge, configurations in self._dense_pieces([np.asarray(q, float) for q in path], gap_m):
             if edge:
@@ -288,7 +304,7 @@ class PlanningScene:
             out += configurations
         return out
 
-    def _dense_pieces(self, path, gap_m: float):
+    def _dense_pieces(self, path, gap_m: float | None):
         """(True, ((qa, qb), n)) for each segment longer than DENSE_STEP_RAD, cut evenly into n pieces no longer
         than its gap step (Drake's edge check tests both its ends), and (False, configurations) for each run of
         shorter ones, spaced at its own; a run after the first leaves out its start, the piece before's end."""
@@ -299,27 +315,29 @@ class PlanningScene:
             else:
                 yield True, ((run[0], run[1]), max(1, int(np.ceil(float(np.max(np.abs(run[1] - run[0]))) / step))))
 
-    def gap_step(self, path, gap_m: float = GAP_M) -> float:
-        """The joint step (rad, in the joint that moves most) at which no point of the arm, or of what it holds,
-        moves more than `gap_m` along `path`: a straight segment [qa, qb], or a run of a curve's fine samples.
+    def gap_step(self, path, gap_m: float | None = None) -> float:
+        """The joint step (rad, in the joint that moves most) at which no point of a body of the arm, or of what
+        it holds, moves more than that body's gap (`box_gaps`; `gap_m` for every body when given) along `path`:
+        a straight segment [qa, qb], or a run of a curve's fine samples.
 
         A point of a rigid body moves by an affine function of where it sits in the body, so no point inside a
         box around the body moves farther than the box's farthest-moving corner: the fastest corner's rate (m a
-        rad) bounds every point's.  Along a segment it is measured by the corners' chords between
-        configurations GAP_PROBE_RAD apart.  Along a curve, whose heading turns, each fine step's rate is taken
-        at its own heading from the corners' velocities (each joint turns those outboard of it about its axis)
-        at either of the configurations CURVE_PROBE_RAD apart around it.  The step keeps a margin of
-        GAP_SAFETY."""
+        rad) bounds every point's, and the body whose rate is the largest share of its gap sets the step.  Along
+        a segment it is measured by the corners' chords between configurations GAP_PROBE_RAD apart.  Along a
+        curve, whose heading turns, each fine step's rate is taken at its own heading from the corners'
+        velocities (each joint turns those outboard of it about its axis) at either of the configurations
+        CURVE_PROBE_RAD apart around it.  The step keeps a margin of GAP_SAFETY."""
         path = np.asarray(path, float)
+        gaps = self.box_gaps() if gap_m is None else np.full(len(self._boxes[2]), float(gap_m))
         if len(path) == 2:
             heading = path[1] - path[0]
             largest = float(np.max(np.abs(heading)))
             m = int(np.ceil(largest / GAP_PROBE_RAD))
             if m == 0:
                 return np.inf
-            corners = [self._corners_W(path[0] + heading * (k / m)) for k in range(m + 1)]
-            rate = max(float(np.max(np.linalg.norm(b - a, axis=1))) for a, b in zip(corners[:-1], corners[1:]))
-            rate *= m / largest
+            corners = np.array([self._box_pose(path[0] + heading * (k / m))[0] for k in range(m + 1)])
+            chords = np.linalg.norm(np.diff(corners, axis=0), axis=3).max(axis=(0, 2))      # each body's longest
+            rate = float(np.max(chords / gaps)) * m / largest
         else:
             turns = np.diff(path, axis=0)
             largest = np.abs(turns).max(axis=1)
@@ -329,16 +347,15 @@ class PlanningScene:
             headings = turns[moving] / largest[moving, None]
             along = np.concatenate([[0.0], np.cumsum(largest)])
             probes = [*np.searchsorted(along, np.arange(0.0, along[-1], CURVE_PROBE_RAD)), len(path) - 1]
-            speeds = np.array([np.linalg.norm(self._corner_jacobian(path[k]) @ headings.T, axis=1).max(axis=0)
-                               for k in probes])
+            jacobians = [self._corner_jacobian(path[k]) for k in probes]
             before = np.searchsorted(np.asarray(probes[:-1]), moving, side="right") - 1      # each step's probes
-            steps = np.arange(len(moving))
-            rate = float(np.max(np.maximum(speeds[before, steps], speeds[before + 1, steps])))
-        return gap_m / (GAP_SAFETY * rate) if rate > 0 else np.inf
-
-    def _corners_W(self, q) -> np.ndarray:
-        """The corners of the arm's bodies' boxes, and of the held object's, in the world at `q`: (n, 3)."""
-        return self._box_pose(q)[0].reshape(-1, 3)
+            rate = 0.0
+            for k in np.unique(before):         # each step's headings at the probes either side of it, only
+                turning = headings[before == k].T
+                for jacobian in jacobians[k:k + 2]:
+                    speeds = np.linalg.norm(jacobian @ turning, axis=1).reshape(len(gaps), -1, turning.shape[1])
+                    rate = max(rate, float(np.max(speeds.max(axis=1) / gaps[:, None])))
+        return 1.0 / (GAP_SAFETY * rate) if rate > 0 else np.inf
 
     def _corner_jacobian(self, q) -> np.ndarray:
         """d(box corners)/dq at `q`, (n, 3, 7): each joint turns the corners of the bodies outboard of it about
@@ -353,7 +370,7 @@ class PlanningScene:
 
     def _box_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
         """The boxes' corners in the world at `q`, (bodies, 8, 3), and their bodies' poses, (bodies, 4, 4)."""
-        bodies, corners = self._boxes
+        bodies, corners, _ = self._boxes
         self.arm_plant.SetPositions(self.arm_context, np.asarray(q, float))
         X = np.array([self.arm_plant.EvalBodyPoseInWorld(self.arm_context, b).GetAsMatrix4() for b in bodies])
         return np.matmul(corners, X[:, :3, :3].transpose(0, 2, 1)) + X[:, None, :3, 3], X

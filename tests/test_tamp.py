@@ -243,19 +243,20 @@ def test_the_dense_check_finds_every_collision_that_checking_each_of_its_samples
     scene.set_objects(poses_for_state(task, CASES[task][0]))
 
 
-def test_between_two_checked_configurations_no_point_of_the_arm_or_what_it_holds_moves_more_than_the_gap():
-    """dense_samples spaces a path so that no point of the collision geometry (meshes' hull vertices, boxes'
-    corners, rims) moves more than GAP_M from one checked configuration to the next: straight segments short
-    and long, a spline's fine samples, with and without an object in the hand; and far fewer configurations
-    than a fixed joint step would need where only the wrist turns."""
+def test_between_two_checked_configurations_no_point_of_a_body_moves_more_than_twice_its_padding():
+    """dense_samples spaces a path so that no point of a body's collision geometry (meshes' hull vertices, boxes'
+    corners, rims) moves more than that body's gap (twice its padding: the fingers' 4 mm, the arm's 10 mm) from one
+    checked configuration to the next: straight segments short and long, a spline's fine samples, with and without
+    an object in the hand, at the paddings lowering uses; fewer configurations where the fingers keep the arm's
+    padding; and far fewer than a fixed joint step would need where only the wrist turns."""
     from pydrake.math import RigidTransform
     from benchmarks.sample_gaps import collision_points, largest_moves
     from tamp.grasps import grasps_for
-    from tamp.scene import GAP_M, TCP_IN_HAND
+    from tamp.scene import FINGER_PADDING_M, TCP_IN_HAND
     from tamp.timing import path_curves
     task = "shelf_arrangement"
     scene = planning_scene(task)
-    points, rng, worst, splines = collision_points(scene), np.random.default_rng(11), 0.0, 0
+    points, rng, worst, splines, counts = collision_points(scene), np.random.default_rng(11), 0.0, 0, {}
     for held in (None, 1):
         holding = None if held is None else (held, RigidTransform(TCP_IN_HAND) @ grasps_for(task, held)[0].X_OT.inverse())
         scene.set_objects([], holding)
@@ -268,10 +269,17 @@ def test_between_two_checked_configurations_no_point_of_the_arm_or_what_it_holds
             spline = next((c for c in path_curves(waypoints) if not c.straight), None)
             paths = [waypoints[:2], waypoints] + ([spline.dense(DENSE_STEP_RAD)] if spline is not None else [])
             splines += spline is not None
-            for path in paths:
-                moves = largest_moves(scene, points, scene.dense_samples(path), holding)
-                worst = max(worst, float(moves.max()))
-    assert 0.5 * GAP_M < worst <= GAP_M and splines >= 2
+            for paddings in ((PADDING_M, FINGER_PADDING_M), (PADDING_M, PADDING_M), (TRANSFER_PADDING_M,) * 2):
+                scene.set_hand_padding(*paddings)
+                gaps = scene.box_gaps()
+                assert gaps.min() == 2 * min(PADDING_M, *paddings) and gaps.max() == 2 * max(PADDING_M, *paddings)
+                for path in paths:
+                    samples = scene.dense_samples(path)
+                    worst = max(worst, float((largest_moves(scene, points, samples, holding) / gaps).max()))
+                    counts[paddings] = counts.get(paddings, 0) + len(samples)
+            scene.set_hand_padding()
+    assert 0.5 < worst <= 1.0 and splines >= 2
+    assert counts[(PADDING_M, PADDING_M)] < 0.6 * counts[(PADDING_M, FINGER_PADDING_M)]
     wrist = scene.home.copy()
     wrist[6] += 1.0
     assert len(scene.dense_samples([scene.home, wrist])) < 0.5 * 1.0 / DENSE_STEP_RAD
