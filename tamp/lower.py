@@ -221,8 +221,8 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
         vias = library.vias(target.index, pick, drop, grasp.name, seg, state)
-        for hand_m, fingers_m in free_move_paddings(seg):
-            scene.set_hand_padding(hand_m, fingers_m)
+        for paddings in free_move_paddings(seg):
+            scene.set_hand_padding(*paddings)
             try:
                 result = plan_path(scene, qa, qb, vias=vias)
             finally:

@@ -168,6 +168,13 @@ class PlanningScene:
                           np.array([j.revolute_axis() for j in joints]))
         moved = [set(arm.GetBodiesKinematicallyAffectedBy([j.index()])) for j in joints]
         self._outboard = np.array([[b in m for m in moved] for b in [*boxed, self.arm_hand.index()]], float)
+        # Which joints can lean a held object: one turning about the vertical on a body fixed to the world (the
+        # Panda's first) turns everything outboard of it about the vertical, which leaves every lean as it was.
+        fixed = {b.index() for b in arm.GetBodiesWeldedTo(arm.world_body())}
+        self._tilting = np.array([not (j.parent_body().index() in fixed and abs(
+            (arm.EvalBodyPoseInWorld(self.arm_context, j.parent_body()).rotation()
+             @ j.frame_on_parent().GetFixedPoseInBodyFrame().rotation()).matrix() @ j.revolute_axis())[2] > 1 - 1e-12)
+            for j in joints])
         self.set_objects([])
 
     # --- what stands where -------------------------------------------------
@@ -244,11 +251,12 @@ class PlanningScene:
         """The held object upright within CARRY_TILT_MAX_DEG all along `path`.
 
         It turns with the hand, and the hand turns by at most the sum of the joints' turns (each turns it about
-        a unit axis), so from a configuration leaning by t nothing tips over before the joints have turned
-        CARRY_TILT_MAX_DEG - t between them: the next configuration tested lies there, or TILT_STEP_RAD on
-        near the limit (where the test before, every TILT_STEP_RAD in the joint that moves most, was as fine)."""
+        a unit axis; the first joint's, about the vertical, leans nothing: `_tilting`), so from a configuration
+        leaning by t nothing tips over before the other joints have turned CARRY_TILT_MAX_DEG - t between them:
+        the next configuration tested lies there, or TILT_STEP_RAD on near the limit (where the test before,
+        every TILT_STEP_RAD in the joint that moves most, was as fine)."""
         limit = np.radians(CARRY_TILT_MAX_DEG)
-        lengths = np.abs(np.diff(np.asarray(path), axis=0)).sum(axis=1)
+        lengths = np.abs(np.diff(np.asarray(path), axis=0))[:, self._tilting].sum(axis=1)
         ends = np.concatenate([[0.0], np.cumsum(lengths)])
         at = 0.0
         while True:

@@ -373,6 +373,35 @@ def test_a_path_that_tips_the_held_object_over_is_refused():
         scene.set_objects(poses_for_state(task, CASES[task][0]))
 
 
+def test_the_first_joint_leans_no_held_object_so_its_turns_cost_no_tilt_tests(monkeypatch):
+    """The Panda's first joint turns about the vertical: a held object leans the same whatever it is, so the tilt
+    test along a path spaces its tests by the other joints' turns only (one test where only the first turns)."""
+    from pydrake.math import RigidTransform
+    task = "box_manipulation"
+    scene = planning_scene(task)
+    R_WH = scene.tcp_pose(scene.home).rotation()
+    scene.set_objects([], held=(0, RigidTransform(R_WH.inverse(), [0.0, 0.0, 0.15])))   # upright at home
+    try:
+        rng = np.random.default_rng(8)
+        for _ in range(20):
+            q = rng.uniform(scene.lower, scene.upper)
+            turned = q.copy()
+            turned[0] = rng.uniform(scene.lower[0], scene.upper[0])
+            assert abs(scene._tilt(q) - scene._tilt(turned)) < 1e-9
+        tests = []
+        tilt = scene._tilt
+        monkeypatch.setattr(scene, "_tilt", lambda q: tests.append(q) or tilt(q))
+        base, shoulder = scene.home.copy(), scene.home.copy()
+        base[0] += 2.0
+        shoulder[1] -= 0.3                      # the shoulder: leans it by ~17 degrees
+        assert scene._upright_along([scene.home, base]) and len(tests) == 1
+        tests.clear()
+        assert scene._upright_along([scene.home, shoulder]) and len(tests) >= 2
+    finally:
+        monkeypatch.undo()
+        scene.set_objects(poses_for_state(task, CASES[task][0]))
+
+
 @pytest.mark.parametrize("task", list(CASES))
 def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_force(task):
     """A franka_gripper Grasp goal squeezes with its force whatever the width: the simulated finger's PD must
