@@ -97,7 +97,7 @@ def main() -> int:
                 if len(path) == 1:
                     continue
                 scene.set_objects(poses, holding)       # the held object's box and the paddings, as when checked
-                scene.set_hand_padding(*paddings)
+                scene.set_paddings(*paddings)
                 gaps = scene.box_gaps()
                 for samples, kept, top in ((scene.dense_samples(path), shares, largest),
                                            (scene.dense_samples(path, UNIFORM_GAP_M), shares_before, largest_before)):
@@ -105,7 +105,7 @@ def main() -> int:
                     kept.append((moves / gaps).max(axis=1))
                     top.append(moves.max(axis=1))
                     counts[kept is shares_before] += len(samples)
-                scene.set_hand_padding()
+                scene.set_paddings()
         a, b = np.concatenate(shares), np.concatenate(shares_before)
         print(f"| {task} | {len(cases)} | {len(shares)} | {counts[0]} | {counts[1]} | {counts[0] / counts[1]:.2f} | "
               f"{np.median(a):.2f} / {np.percentile(a, 99):.2f} / {a.max():.2f} | {np.mean(a > 1):.2%} | "

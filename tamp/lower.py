@@ -29,6 +29,8 @@ from tamp.ik import random_seeds, solve_ik
 from tamp.motion import free_curves, plan_path
 from tamp.scene import (FINGER_PADDING_M, PADDING_M, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene,
                         cell_pose)
+
+WIDE_PADDING_M = TRANSFER_PADDING_M     # what every body keeps on a free move where a direct or stored path does
 from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
@@ -221,12 +223,12 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
         vias = library.vias(target.index, pick, drop, grasp.name, seg, state)
-        for paddings in free_move_paddings(seg):
-            scene.set_hand_padding(*paddings)
+        for paddings, search in free_move_paddings(seg):
+            scene.set_paddings(*paddings)
             try:
-                result = plan_path(scene, qa, qb, vias=vias)
+                result = plan_path(scene, qa, qb, vias=vias, search=search)
             finally:
-                scene.set_hand_padding()
+                scene.set_paddings()
             if result.path is not None:
                 break
         if result.path is None:
@@ -249,13 +251,20 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     return (segments, curves), ""
 
 
-def free_move_paddings(move: str) -> list[tuple[float, float]]:
-    """The (hand, fingers) paddings a free move is planned with, the first that gives a path (ends in collision
-    fail at once): the carried transfer keeps TRANSFER_PADDING_M when a path does; the fingers keep the hand's
-    when a path does (they need their own thin one only on the straight moves beside the object they squeeze),
-    which lets the dense re-check's gaps (twice the padding) grow from 4 to 10 mm."""
-    hands = (TRANSFER_PADDING_M, PADDING_M) if move == "transfer" else (PADDING_M,)
-    return [(hand_m, fingers_m) for hand_m in hands for fingers_m in (hand_m, FINGER_PADDING_M)]
+def free_move_paddings(move: str) -> list[tuple[tuple[float, float, float], bool]]:
+    """The (arm, hand, fingers) paddings a free move is tried with, in order, the first that gives a path, and
+    whether RRT-Connect may search at them (else only the direct edge and stored paths): ends in collision fail
+    at once, a failed search spends its timeouts.
+
+    Every body keeps WIDE_PADDING_M where the direct edge or a stored path does (their dense re-check's gaps, twice
+    the padding, grow to 24 mm, and the motion is the same); RRT-Connect searches only at the paddings before.
+    The carried transfer keeps it for the hand and what it holds when a path does, against tracking lag and
+    slip; the fingers keep the hand's when a path does (they need their own thin one only on the straight moves
+    beside the object they squeeze, where it would hold every gap at 4 mm)."""
+    narrow, wide = PADDING_M, WIDE_PADDING_M
+    hands = (wide, narrow) if move == "transfer" else (narrow,)
+    return [((wide, wide, wide), False)] + [((narrow, hand_m, fingers_m), True)
+                                            for hand_m in hands for fingers_m in (hand_m, FINGER_PADDING_M)]
 
 
 def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:

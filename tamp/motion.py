@@ -102,11 +102,11 @@ def _length(path) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:])))
 
 
-def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=()) -> PathResult:
+def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=(), search: bool = True) -> PathResult:
     """A path from `qa` to `qb` in the scene's current objects, or the reason there is none.
 
     `vias`: interior waypoints of paths found before between nearby ends (tamp.experience), shortest first, densely
-    checked, after the direct edge and before RRT-Connect."""
+    checked, after the direct edge and before RRT-Connect (not run when `search` is False)."""
     import time
     t0 = time.perf_counter()
     qa, qb = np.asarray(qa, float), np.asarray(qb, float)
@@ -121,6 +121,8 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
         curves = free_curves(scene, path_curves(path))
         if curves is not None:
             return PathResult(path, "library", seconds=time.perf_counter() - t0, curves=curves)
+    if not search:
+        return PathResult(None, "failed", "no direct or stored path", time.perf_counter() - t0)
     for resolution in (RRT_STEP_RAD, EDGE_STEP_RAD, DENSE_STEP_RAD):
         path = _rrt_connect(scene, qa, qb, timeout_s, resolution)
         if path is None:

@@ -9,6 +9,7 @@ plain data shared with the simulation, which reads them back after each action.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -38,7 +39,7 @@ GAP_PROBE_RAD = 0.25        # a segment's corners are measured this often along 
 CURVE_PROBE_RAD = 0.25      # a curve's corner velocities this often
 GAP_SAFETY = 1.2            # over the rates measured: on random segments the true one was up to 1.11x
 FINGERS = ("panda_leftfinger", "panda_rightfinger")
-_PADDED = ("arm", "hand", "fingers")       # the paddings a body keeps: PADDING_M, the hand's, the fingers'
+_PADDED = ("arm", "hand", "fingers")       # which of `PlanningScene.paddings` a body keeps
 TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the panda_hand frame
 # A carried object stays upright within this: an RRT path is otherwise free to
 # turn a held pot upside down (seen: 138 deg), and what is turned over in two
@@ -55,6 +56,11 @@ class ObjectPose:
     yaw: float = 0.0
 
     def transform(self):
+        return self._X_WO
+
+    @cached_property
+    def _X_WO(self):
+        """Made once (~15 us, and lowering places the same poses a dozen times a transition); not to be modified."""
         from pydrake.math import RigidTransform, RollPitchYaw
         return RigidTransform(RollPitchYaw(0, 0, self.yaw), list(self.xyz))
 
@@ -111,7 +117,10 @@ class PlanningScene:
             implicit_context_parallelism=Parallelism.Max())
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
         self._fingers = [self.plant.GetBodyByName(finger, self.world.panda) for finger in FINGERS]
-        self.set_hand_padding()
+        self._arm_bodies = [b for b in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
+                            if self.plant.GetCollisionGeometriesForBody(b) and b.index() != self.hand.index()
+                            and b.name() not in FINGERS]
+        self.set_paddings()
         # A held copy collides with what a shape on the hand would: not the hand, nor what the hand may touch
         # (the SRDF's pairs), nor the other copies (all hang at one spot far away).
         # (one matrix for all: a filter set pair by pair costs ~1 ms with two contexts)
@@ -211,7 +220,7 @@ class PlanningScene:
     def box_gaps(self) -> np.ndarray:
         """How far each box (`_boxes`: the arm's bodies', then a held object's) may move between two checked
         configurations: GAP_PER_PADDING times the padding it keeps from the environment now."""
-        return GAP_PER_PADDING * np.array([PADDING_M, *self.paddings])[self._boxes[2]]
+        return GAP_PER_PADDING * np.array(self.paddings)[self._boxes[2]]
 
     def full(self, q) -> np.ndarray:
         """The checker's configuration: the arm at `q`, the objects where set_objects put them."""
@@ -219,14 +228,15 @@ class PlanningScene:
         x[self._arm] = q
         return x
 
-    def set_hand_padding(self, padding_m: float = PADDING_M, fingers_m: float = FINGER_PADDING_M) -> None:
-        """Clearance the hand (and a held object), and the fingers, keep from the environment in every check (the
-        rest of the arm keeps PADDING_M); the dense re-check's gaps follow."""
-        for body in [self.hand, *self.world.held]:
-            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
-        for body in self._fingers:
-            self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), fingers_m)
-        self.paddings = (padding_m, fingers_m)
+    def set_paddings(self, arm_m: float = PADDING_M, hand_m: float = PADDING_M,
+                     fingers_m: float = FINGER_PADDING_M) -> None:
+        """Clearance the arm's links, the hand (and a held object) and the fingers keep from the environment in
+        every check (`paddings`, in that order); the dense re-check's gaps follow (`box_gaps`)."""
+        for bodies, padding_m in ((self._arm_bodies, arm_m), ([self.hand, *self.world.held], hand_m),
+                                  (self._fingers, fingers_m)):
+            for body in bodies:
+                self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
+        self.paddings = (arm_m, hand_m, fingers_m)
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
@@ -253,10 +263,12 @@ class PlanningScene:
         It turns with the hand, and the hand turns by at most the sum of the joints' turns (each turns it about
         a unit axis; the first joint's, about the vertical, leans nothing: `_tilting`), so from a configuration
         leaning by t nothing tips over before the other joints have turned CARRY_TILT_MAX_DEG - t between them:
-        the next configuration tested lies there, or TILT_STEP_RAD on near the limit (where the test before,
-        every TILT_STEP_RAD in the joint that moves most, was as fine)."""
+        the next configuration tested lies there, or near the limit TILT_STEP_RAD on in the joint that moves
+        most (as the test before did everywhere)."""
         limit = np.radians(CARRY_TILT_MAX_DEG)
-        lengths = np.abs(np.diff(np.asarray(path), axis=0))[:, self._tilting].sum(axis=1)
+        turns = np.abs(np.diff(np.asarray(path), axis=0))
+        lengths = turns[:, self._tilting].sum(axis=1)
+        finest = TILT_STEP_RAD * lengths / np.maximum(turns.max(axis=1), 1e-300)      # each segment's, in lengths
         ends = np.concatenate([[0.0], np.cumsum(lengths)])
         at = 0.0
         while True:
@@ -267,7 +279,7 @@ class PlanningScene:
                 return False
             if at >= ends[-1]:
                 return True
-            at = min(at + max(limit - lean, TILT_STEP_RAD), ends[-1])
+            at = min(at + max(limit - lean, finest[k], 1e-9), ends[-1])
 
     def path_free_dense(self, path, gap_m: float | None = None) -> bool:
         """Collision-free at every configuration of `dense_samples(path, gap_m)`, and a held object upright all

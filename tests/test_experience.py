@@ -69,6 +69,22 @@ def test_a_stored_path_is_taken_only_when_it_is_free_in_the_actual_scene():
     assert scene.path_free_dense(refused.path)
     taken = plan_path(scene, qa, qb, vias=[np.array([into_the_table]), np.array([scene.home])])
     assert taken.method == "library" and np.array_equal(taken.path[1], scene.home)
+    unsearched = plan_path(scene, qa, qb, vias=[np.array([into_the_table])], search=False)
+    assert unsearched.path is None and unsearched.method == "failed"          # RRT-Connect was not run
+
+
+def test_free_moves_try_the_wide_padding_first_without_a_search_then_the_paddings_before():
+    """Every body keeps WIDE_PADDING_M where a direct or stored path does, with no RRT-Connect search at it; the
+    search runs at the paddings before, the transfer's hand and held object wide first, the fingers' thin one last."""
+    from tamp.lower import WIDE_PADDING_M, free_move_paddings
+    from tamp.scene import FINGER_PADDING_M, PADDING_M, TRANSFER_PADDING_M
+    for move in ("to_pregrasp", "transfer", "to_home"):
+        attempts = free_move_paddings(move)
+        assert attempts[0] == ((WIDE_PADDING_M,) * 3, False) and all(search for _, search in attempts[1:])
+        assert attempts[-1] == ((PADDING_M, PADDING_M, FINGER_PADDING_M), True)
+        assert all(arm == PADDING_M for (arm, _, _), _ in attempts[1:])
+    assert free_move_paddings("transfer")[1] == ((PADDING_M, TRANSFER_PADDING_M, TRANSFER_PADDING_M), True)
+    assert len(free_move_paddings("to_home")) == 3
 
 
 def test_lowering_with_the_library_takes_its_path_and_checks_it_like_any_other():

@@ -71,14 +71,14 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     # The carried transfer keeps the wider clearance when a path with it exists (it does in these cases).
     transfer = next(s for s in moves if s[0] == "transfer")
     scene.set_objects(*models["held"])
-    scene.set_hand_padding(TRANSFER_PADDING_M)
+    scene.set_paddings(hand_m=TRANSFER_PADDING_M)
     assert scene.path_free_dense(transfer[2], gap_m=0.001)
     lowering = planning_scene(task)             # the scene execute() lowered in: its padding is back
     assert lowering.checker.GetPaddingBetween(lowering.hand, lowering.plant.world_body()) == PADDING_M
     # The timed samples themselves, each segment's in its collision model, pass the dense re-check, and stay
     # within the joint range and 0.9 of the velocity limits.
     traj = motion.trajectory
-    scene.set_hand_padding()
+    scene.set_paddings()
     for name, t0, t1 in traj.segments:
         segment = next((s for s in moves if s[0] == name), None)
         if segment is None:
@@ -269,17 +269,18 @@ def test_between_two_checked_configurations_no_point_of_a_body_moves_more_than_t
             spline = next((c for c in path_curves(waypoints) if not c.straight), None)
             paths = [waypoints[:2], waypoints] + ([spline.dense(DENSE_STEP_RAD)] if spline is not None else [])
             splines += spline is not None
-            for paddings in ((PADDING_M, FINGER_PADDING_M), (PADDING_M, PADDING_M), (TRANSFER_PADDING_M,) * 2):
-                scene.set_hand_padding(*paddings)
+            for paddings in ((PADDING_M, PADDING_M, FINGER_PADDING_M), (PADDING_M,) * 3, (TRANSFER_PADDING_M,) * 3):
+                scene.set_paddings(*paddings)
                 gaps = scene.box_gaps()
-                assert gaps.min() == 2 * min(PADDING_M, *paddings) and gaps.max() == 2 * max(PADDING_M, *paddings)
+                assert gaps.min() == 2 * min(paddings) and gaps.max() == 2 * max(paddings)
                 for path in paths:
                     samples = scene.dense_samples(path)
                     worst = max(worst, float((largest_moves(scene, points, samples, holding) / gaps).max()))
                     counts[paddings] = counts.get(paddings, 0) + len(samples)
-            scene.set_hand_padding()
+            scene.set_paddings()
     assert 0.5 < worst <= 1.0 and splines >= 2
-    assert counts[(PADDING_M, PADDING_M)] < 0.6 * counts[(PADDING_M, FINGER_PADDING_M)]
+    assert counts[(PADDING_M,) * 3] < 0.6 * counts[(PADDING_M, PADDING_M, FINGER_PADDING_M)]
+    assert counts[(TRANSFER_PADDING_M,) * 3] < 0.6 * counts[(PADDING_M,) * 3]
     wrist = scene.home.copy()
     wrist[6] += 1.0
     assert len(scene.dense_samples([scene.home, wrist])) < 0.5 * 1.0 / DENSE_STEP_RAD
@@ -510,14 +511,14 @@ def test_objects_as_bodies_check_what_their_shapes_added_to_the_checker_did(task
                         reference.AddCollisionShapeToBody("held", hand, part.shape, carried[1] @ part.X_BG)
             reference.SetPaddingOneRobotBodyAllEnvironmentPairs(hand.index(), padding)
             scene.set_objects(standing, carried)
-            scene.set_hand_padding(padding)
+            scene.set_paddings(hand_m=padding)
             for q in configs:
                 x = q_ref.copy()
                 x[:7] = q
                 expected = bool(reference.CheckConfigCollisionFree(x))
                 assert scene.collision_free(q) == expected, (model, padding, q)
                 verdicts.add(expected)
-            scene.set_hand_padding()
+            scene.set_paddings()
     assert verdicts == {True, False}
 
 
