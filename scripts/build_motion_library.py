@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from scenes.robots import ROBOTS, get_robot            # noqa: E402
 from scenes.rules import TASKS, get_task               # noqa: E402
 from tamp.experience import MotionLibrary, fingerprint, library_path, save_library   # noqa: E402
-from tamp.lower import lower_action                    # noqa: E402
+from tamp.lower import PICK_SIDE, lower_action         # noqa: E402
 from tamp.scene import PlanningScene, poses_for_state  # noqa: E402
 
 
@@ -29,8 +29,12 @@ def record(library: MotionLibrary, motion, action, state: str) -> None:
     """What one successful lowering settled on, under the keys lowering looks up."""
     obj, grasp = motion.object_index, motion.grasp
     paths = {name: path for name, _, path, _ in motion.segments}
-    library.record_seed((obj, action.pick, grasp, "grasp", state), paths["approach"][-1])
-    library.record_seed((obj, action.place, grasp, "place", state), paths["set_down"][-1])
+    # every waypoint of the straight moves, from their paths in execution order
+    ends = {"pregrasp": paths["approach"][0], "grasp": paths["approach"][-1], "clear": paths["lift_off"][-1],
+            "lift": paths["lift"][-1], "preplace": paths["lower"][0], "place_high": paths["set_down"][0],
+            "place": paths["set_down"][-1], "retreat": paths["retreat"][-1]}
+    for waypoint, q in ends.items():
+        library.record_seed((obj, action.pick if waypoint in PICK_SIDE else action.place, grasp, waypoint, state), q)
     for name, method, path, _ in motion.segments:
         if method == "rrt_connect":
             library.record_path((obj, action.pick, action.place, grasp, name), state, path)

@@ -3,8 +3,9 @@
 The worlds are fixed and objects stand in discrete cells with small noise, so the grasp and place
 configurations and the free moves between them repeat from transition to transition.
 `scripts/build_motion_library.py` lowers every legal directed transition of a task from its nominal poses
-and keeps, per (object, cell, grasp, state), the configuration IK settled on, and per (object, cells, grasp,
-move) the interior waypoints of each path RRT-Connect had to find, a state's each. Lowering tries a stored
+and keeps, per (object, cell, grasp, waypoint, state), the configuration IK settled on at each waypoint of the
+straight moves, and per (object, cells, grasp, move) the interior waypoints of each path RRT-Connect had to
+find, a state's each. Lowering tries a stored
 configuration as its first IK seed and the stored paths before RRT-Connect. Both are only starting points:
 every answer is checked against the actual poses exactly as before, so a stale library costs time, never
 safety.

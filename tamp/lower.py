@@ -69,6 +69,7 @@ def _shifted(X, dxyz):
     return RigidTransform(X.rotation(), X.translation() + np.asarray(dxyz, float))
 
 
+PICK_SIDE = ("grasp", "pregrasp", "clear", "lift")       # waypoints keyed by the pick cell (the rest: the place's)
 CARTESIAN_STEP_M = 0.015     # straight moves that a single joint-space edge cannot follow
 MAX_STEP_JUMP_RAD = 0.3
 MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the start of its straight moves
@@ -81,11 +82,12 @@ def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
 
 
 def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> bool:
-    """The TCP stays within `tol_m` of the segment X_a-X_b along the joint-space path."""
+    """The TCP stays within `tol_m` of the segment X_a-X_b along the joint-space path, whose waypoints are IK
+    answers for points of it (within POSITION_TOL_M): tested at four points between each two."""
     p_a, p_b = X_a.translation(), X_b.translation()
     d = p_b - p_a
     for qa, qb in zip(path[:-1], path[1:]):
-        for t in np.linspace(0, 1, 6):
+        for t in np.linspace(0, 1, 6)[1:-1]:
             p = scene.tcp_pose(qa + (qb - qa) * t).translation()
             s = np.clip(np.dot(p - p_a, d) / max(np.dot(d, d), 1e-12), 0, 1)
             if np.linalg.norm(p - (p_a + s * d)) > tol_m:
@@ -93,12 +95,12 @@ def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> 
     return True
 
 
-def _straight(scene: PlanningScene, q_a, X_a, X_b):
+def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
     """A path from q_a (TCP at X_a) to the TCP at X_b along the Cartesian line, or None.
 
-    One IK and one joint-space edge when that edge is free and keeps the TCP
-    on the line; else two through the line's midpoint; otherwise IK at every CARTESIAN_STEP_M, each seeded by
-    the previous.
+    One IK and one joint-space edge when that edge is free and keeps the TCP on the line, the IK seeded first by
+    `near` (the library's answer for X_b, a few mm away: a third of the time of an IK seeded a move away), then by
+    q_a; else two through the line's midpoint; otherwise IK at every CARTESIAN_STEP_M, each seeded by the previous.
     """
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
@@ -106,12 +108,12 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b):
     # One edge, else two through the line's midpoint: a chord's distance from the line shrinks ~4x when halved, so
     # most moves one edge cannot follow are followed by two (a shelf slot's 13 cm set-down and retreat otherwise
     # took 9 IK steps and their checks).
-    for pieces in (1, 2):
+    for pieces, seed in [(1, seed) for seed in near] + [(1, None), (2, None)]:
         poses = [X_a, *[RigidTransform(X_b.rotation(), (p_a * (pieces - k) + p_b * k) / pieces)
                         for k in range(1, pieces)], X_b]
         path = [q_a]
         for X_k in poses[1:]:
-            q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0, quick_first=True)
+            q_k = solve_ik(scene, X_k, [path[-1] if seed is None else seed], random_restarts=0, quick_first=True)
             if q_k is None:
                 break
             path.append(q_k)
@@ -183,7 +185,8 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     def chain(seg, a, b, model):
         """Straight from the known waypoint a to b; stores the path in execution order."""
         scene.set_objects(*models[model])
-        path = _straight(scene, q[a], X[a], X[b])
+        near = library.seed(target.index, pick if b in PICK_SIDE else drop, grasp.name, b, state)
+        path = _straight(scene, q[a], X[a], X[b], near)
         if path is None:
             return False
         q[b] = path[-1]

@@ -166,6 +166,7 @@ class PlanningScene:
                           _PADDED.index("fingers") if b.name() in FINGERS else _PADDED.index("arm") for b, _ in boxes])
         self._arm_boxes = ([b for b, _ in boxes], np.array([c for _, c in boxes]), roles)
         self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
+        self._box_poses = {}            # (what the hand holds, q) -> _box_pose's answer, the last few
         # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
         # last when there is one, moves with the hand).
         arm = self.arm_plant
@@ -389,11 +390,20 @@ class PlanningScene:
         return velocity.reshape(-1, len(axes), 3).transpose(0, 2, 1)
 
     def _box_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """The boxes' corners in the world at `q`, (bodies, 8, 3), and their bodies' poses, (bodies, 4, 4)."""
+        """The boxes' corners in the world at `q`, (bodies, 8, 3), and their bodies' poses, (bodies, 4, 4), not to
+        be modified: the last few are kept (~35 us each; chained moves measure the configuration between them
+        twice)."""
+        q = np.asarray(q, float)
+        key = (self._held, q.tobytes())
+        if key in self._box_poses:
+            return self._box_poses[key]
         bodies, corners, _ = self._boxes
-        self.arm_plant.SetPositions(self.arm_context, np.asarray(q, float))
+        self.arm_plant.SetPositions(self.arm_context, q)
         X = np.array([self.arm_plant.EvalBodyPoseInWorld(self.arm_context, b).GetAsMatrix4() for b in bodies])
-        return np.matmul(corners, X[:, :3, :3].transpose(0, 2, 1)) + X[:, None, :3, 3], X
+        if len(self._box_poses) >= 64:
+            self._box_poses.clear()
+        self._box_poses[key] = (np.matmul(corners, X[:, :3, :3].transpose(0, 2, 1)) + X[:, None, :3, 3], X)
+        return self._box_poses[key]
 
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):

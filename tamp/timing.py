@@ -75,13 +75,20 @@ class NaturalCubic:
                                                           (6.0 * c, m[:-1]), (6.0 * c,))]
 
     def __call__(self, s: np.ndarray, order: int = 0) -> np.ndarray:
+        return self.derivatives(s, (order,))[0]
+
+    def derivatives(self, s: np.ndarray, orders=(0, 1, 2)) -> list[np.ndarray]:
+        """The `orders`-th derivatives at each s, the interval lookup shared."""
         k = interval(self.knots, s)
         t = (s - self.knots[k])[:, None]
-        coefficients = self.coefficients[order][k]         # (len(s), powers, dof)
-        out = coefficients[:, 0].copy()
-        for power in range(1, coefficients.shape[1]):
-            out *= t
-            out += coefficients[:, power]
+        out = []
+        for order in orders:
+            coefficients = self.coefficients[order][k]         # (len(s), powers, dof)
+            value = coefficients[:, 0].copy()
+            for power in range(1, coefficients.shape[1]):
+                value *= t
+                value += coefficients[:, power]
+            out.append(value)
         return out
 
 
@@ -100,13 +107,17 @@ class Curve:
 
     def at(self, s, order: int = 0) -> np.ndarray:
         """The `order`-th derivative of q with respect to s at each s (shape (len(s), dof))."""
-        s = np.atleast_1d(np.asarray(s, float))
+        return self.derivatives(s, (order,))[0]
+
+    def derivatives(self, s, orders=(0, 1, 2)) -> list[np.ndarray]:
+        """`at(s, order)` for each of `orders`, evaluated together (a straight curve's constant derivatives are
+        read-only views)."""
+        s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         if self.spline is not None:
-            return self.spline(np.clip(s, 0.0, self.length), order)
+            return self.spline.derivatives(s, orders)
         u = (self.points[1] - self.points[0]) / max(self.length, 1e-300)
-        if order == 0:
-            return self.points[0] + np.clip(s, 0.0, self.length)[:, None] * u
-        return np.tile(u if order == 1 else np.zeros_like(u), (len(s), 1))
+        return [self.points[0] + s[:, None] * u if order == 0 else
+                np.broadcast_to(u if order == 1 else np.zeros_like(u), (len(s), len(u))) for order in orders]
 
     def samples(self, per_interval: int = _DEVIATION_SAMPLES) -> np.ndarray:
         """Arc lengths covering every knot interval finely, knots included."""
@@ -177,13 +188,12 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
     shares = np.broadcast_to(np.asarray(limits.share, float), (3,))
     v, a, j = (f * robot.limits(kind) for f, kind in zip(shares, "vaj"))
     s = curve.samples()
-    d1 = np.maximum(np.max(np.abs(curve.at(s, 1)), axis=0), 1e-9)
-    s_dot = float(np.min(v / d1))
-    if curve.straight:
-        s_ddot, s_dddot = float(np.min(a / d1)), float(np.min(j / d1))
+    if curve.straight:          # dq/ds is the segment's direction all along
+        d1 = np.maximum(np.abs(curve.derivatives(s[:1], (1,))[0][0]), 1e-9)
+        s_dot, s_ddot, s_dddot = float(np.min(v / d1)), float(np.min(a / d1)), float(np.min(j / d1))
     else:
-        d2 = np.maximum(np.max(np.abs(curve.at(s, 2)), axis=0), 1e-9)
-        d3 = np.maximum(np.max(np.abs(curve.at(s, 3)), axis=0), 1e-9)
+        d1, d2, d3 = (np.maximum(np.max(np.abs(d), axis=0), 1e-9) for d in curve.derivatives(s, (1, 2, 3)))
+        s_dot = float(np.min(v / d1))
         s_dot = min(s_dot, float(np.min(np.sqrt(a / 2 / d2))), float(np.min(np.cbrt(j / 3 / d3))))
         s_ddot = min(float(np.min(a / 2 / d1)), float(np.min(j / 9 / (d2 * s_dot))))
         s_dddot = float(np.min(j / 3 / d1))
@@ -237,8 +247,7 @@ def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimi
     s, sd, sdd = profile_states(profile, np.arange(n + 1) * SAMPLE_DT)
     s = np.clip(s, 0.0, curve.length)
     s[0], s[-1], sd[[0, -1]], sdd[[0, -1]] = 0.0, curve.length, 0.0, 0.0
-    d1, d2 = curve.at(s, 1), curve.at(s, 2)
-    q = curve.at(s)
+    q, d1, d2 = curve.derivatives(s)
     q[0], q[-1] = curve.points[0], curve.points[-1]
     return q, d1 * sd[:, None], d2 * (sd ** 2)[:, None] + d1 * sdd[:, None]
 

@@ -102,3 +102,34 @@ def test_lowering_with_the_library_takes_its_path_and_checks_it_like_any_other()
     assert any(np.array_equal(np.asarray(transfer[2][1:-1]), via) for via in stored)
     fresh = lower_action(PlanningScene(task, use_library=False), poses_for_state(task, state), action, scene.home)
     assert fresh.ok and next(s for s in fresh.segments if s[0] == "transfer")[1] == "rrt_connect"
+
+
+def test_a_straight_move_seeds_its_far_end_with_the_stored_configuration_and_still_follows_the_line(monkeypatch):
+    """Lowering seeds each straight move's far end with the library's configuration for it (a few mm from the
+    answer); from a stored configuration far from it (home) the move still ends on the line, where it should."""
+    import tamp.lower as lower
+    from tamp.grasps import grasps_for
+    task = "shelf_arrangement"
+    scene = PlanningScene(task)
+    state, action = get_task(task).legal_moves()[0]
+    poses = poses_for_state(task, state)
+    target = lower.object_in_cell(task, poses, action.pick)
+    grasp = grasps_for(task, target.index)[0]
+    stored = scene.library.seed(target.index, action.pick, grasp.name, "pregrasp", state)
+    assert stored, "the library keeps the pregrasp configuration"
+    seeds = []
+    solve = lower.solve_ik
+    monkeypatch.setattr(lower, "solve_ik", lambda s, X, given, **kw: seeds.append(given[0]) or solve(s, X, given, **kw))
+    motion = lower.lower_action(scene, poses, action, scene.home)
+    assert motion.ok and motion.grasp == grasp.name
+    assert any(np.array_equal(seed, stored[0]) for seed in seeds)
+    approach = next(path for name, _, path, _ in motion.segments if name == "approach")
+    assert np.max(np.abs(approach[0] - stored[0])) < 0.05          # the answer near the stored one
+    # a stored configuration elsewhere (home): the answer must still keep to the line
+    monkeypatch.undo()
+    grasp_q, X_grasp = approach[-1], scene.tcp_pose(approach[-1])
+    X_pregrasp = scene.tcp_pose(approach[0])
+    scene.set_objects(poses)
+    path = lower._straight(scene, grasp_q, X_grasp, X_pregrasp, near=[scene.home])
+    assert path is not None and lower._follows_line(scene, path, X_grasp, X_pregrasp)
+    assert np.max(np.abs(path[-1] - approach[0])) < 0.05
