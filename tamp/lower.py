@@ -29,9 +29,9 @@ from tamp.ik import random_seeds, solve_ik
 from tamp.motion import free_curves, plan_path
 from tamp.scene import (FINGER_PADDING_M, PADDING_M, TCP_IN_HAND, TRANSFER_PADDING_M, ObjectPose, PlanningScene,
                         cell_pose)
+from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 WIDE_PADDING_M = TRANSFER_PADDING_M     # what every body keeps on a free move where a direct or stored path does
-from tamp.timing import Curve, MoveLimits, Trajectory, build_trajectory, path_curves
 
 # Extra IK seeds (besides the start and home): the arm over the table, elbow up.
 EXTRA_SEEDS = ((0.0, 0.2, 0.0, -2.0, 0.0, 2.2, 0.785), (0.0, -0.3, 0.0, -2.6, 0.0, 2.3, 0.785),

@@ -102,7 +102,8 @@ def _length(path) -> float:
     return float(sum(np.linalg.norm(b - a) for a, b in zip(path[:-1], path[1:])))
 
 
-def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=(), search: bool = True) -> PathResult:
+def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=(),
+              search: bool = True) -> PathResult:
     """A path from `qa` to `qb` in the scene's current objects, or the reason there is none.
 
     `vias`: interior waypoints of paths found before between nearby ends (tamp.experience), shortest first, densely
