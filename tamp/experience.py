@@ -91,6 +91,10 @@ class MotionLibrary:
         return ([p for s, p in kept if s == state] +
                 [p for s, p in kept if s != state][:MAX_PATHS_PER_KEY])
 
+    def found_in(self, obj: int, pick: int, place: int, grasp: str, move: str, state: str) -> bool:
+        """A path was kept for this move in `state`: its direct edge collided there."""
+        return any(s == state for s, _ in self.paths.get((obj, pick, place, grasp, move), []))
+
     def record_seed(self, key: tuple, q) -> None:
         self.seeds.setdefault(key, np.asarray(q, float).copy())
 

@@ -226,10 +226,11 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
         vias = library.vias(target.index, pick, drop, grasp.name, seg, state)
+        detour = library.found_in(target.index, pick, drop, grasp.name, seg, state)
         for paddings, search in free_move_paddings(seg):
             scene.set_paddings(*paddings)
             try:
-                result = plan_path(scene, qa, qb, vias=vias, search=search)
+                result = plan_path(scene, qa, qb, vias=vias, search=search, vias_first=detour)
             finally:
                 scene.set_paddings()
             if result.path is not None:

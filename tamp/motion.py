@@ -103,11 +103,12 @@ def _length(path) -> float:
 
 
 def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vias=(),
-              search: bool = True) -> PathResult:
+              search: bool = True, vias_first: bool = False) -> PathResult:
     """A path from `qa` to `qb` in the scene's current objects, or the reason there is none.
 
     `vias`: interior waypoints of paths found before between nearby ends (tamp.experience), shortest first, densely
-    checked, after the direct edge and before RRT-Connect (not run when `search` is False)."""
+    checked, after the direct edge (before it with `vias_first`: the direct edge collided where they were found)
+    and before RRT-Connect (not run when `search` is False)."""
     import time
     t0 = time.perf_counter()
     qa, qb = np.asarray(qa, float), np.asarray(qb, float)
@@ -115,11 +116,12 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
         return PathResult(None, "failed", "start configuration in collision", time.perf_counter() - t0)
     if not scene.free(qb):
         return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
-    if scene.path_free_dense([qa, qb]):
-        return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0, curves=[Curve([qa, qb])])
     # Shortest first (in joint space, through these ends): another state's path can be longer than needed here.
-    for path in sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length):
-        curves = free_curves(scene, path_curves(path))
+    stored = sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length)
+    for path in [None, *stored] if not vias_first else [*stored, None]:
+        if path is None and scene.path_free_dense([qa, qb]):
+            return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0, curves=[Curve([qa, qb])])
+        curves = None if path is None else free_curves(scene, path_curves(path))
         if curves is not None:
             return PathResult(path, "library", seconds=time.perf_counter() - t0, curves=curves)
     if not search:

@@ -71,6 +71,12 @@ def test_a_stored_path_is_taken_only_when_it_is_free_in_the_actual_scene():
     assert taken.method == "library" and np.array_equal(taken.path[1], scene.home)
     unsearched = plan_path(scene, qa, qb, vias=[np.array([into_the_table])], search=False)
     assert unsearched.path is None and unsearched.method == "failed"          # RRT-Connect was not run
+    # where the direct edge is free, it is taken before a stored path, unless the stored path comes first
+    near_a, near_b, aside = scene.home.copy(), scene.home.copy(), scene.home.copy()
+    near_b[0], aside[[0, 1]] = 0.3, (0.15, -0.2)
+    assert plan_path(scene, near_a, near_b, vias=[np.array([aside])]).method == "direct"
+    first = plan_path(scene, near_a, near_b, vias=[np.array([aside])], vias_first=True)
+    assert first.method == "library" and np.array_equal(first.path[1], aside)
 
 
 def test_free_moves_try_the_wide_padding_first_without_a_search_then_the_paddings_before():
