@@ -46,8 +46,7 @@ def collision_points(scene: PlanningScene) -> tuple[list, list]:
     points in the object's frame]."""
     plant, inspector = scene.plant, scene.world.scene_graph.model_inspector()
     arm = [(scene.arm_plant.GetBodyByName(body.name()), body_points(plant, inspector, body))
-           for body in (plant.get_body(i) for i in plant.GetBodyIndices(scene.world.panda))
-           if plant.GetCollisionGeometriesForBody(body)]
+           for body in scene.colliding]
     return arm, [body_points(plant, inspector, copy) for copy in scene.world.held]
 
 
@@ -88,7 +87,7 @@ def main() -> int:
         scene, rng = RecordingScene(task), np.random.default_rng(args.seed)
         points = collision_points(scene)
         cases = directed_transitions(task)[:args.limit or None]
-        shares, shares_before, largest, largest_before, counts = [], [], [], [], [0, 0]
+        shares, largest, counts = ([], []), ([], []), [0, 0]      # each: today's rule, the one before
         for state, action in tqdm(cases, desc=task, unit="transition", file=sys.stderr):
             poses = [noisy(p, rng, 0.003, np.radians(2)) for p in poses_for_state(task, state)]
             scene.checked.clear()
@@ -99,18 +98,17 @@ def main() -> int:
                 scene.set_objects(poses, holding)       # the held object's box and the paddings, as when checked
                 scene.set_paddings(*paddings)
                 gaps = scene.box_gaps()
-                for samples, kept, top in ((scene.dense_samples(path), shares, largest),
-                                           (scene.dense_samples(path, UNIFORM_GAP_M), shares_before, largest_before)):
+                for rule, samples in enumerate((scene.dense_samples(path), scene.dense_samples(path, UNIFORM_GAP_M))):
                     moves = largest_moves(scene, points, samples, holding)
-                    kept.append((moves / gaps).max(axis=1))
-                    top.append(moves.max(axis=1))
-                    counts[kept is shares_before] += len(samples)
+                    shares[rule].append((moves / gaps).max(axis=1))
+                    largest[rule].append(moves.max(axis=1))
+                    counts[rule] += len(samples)
                 scene.set_paddings()
-        a, b = np.concatenate(shares), np.concatenate(shares_before)
-        print(f"| {task} | {len(cases)} | {len(shares)} | {counts[0]} | {counts[1]} | {counts[0] / counts[1]:.2f} | "
+        a, b = (np.concatenate(kept) for kept in shares)
+        print(f"| {task} | {len(cases)} | {len(shares[0])} | {counts[0]} | {counts[1]} | {counts[0] / counts[1]:.2f} | "
               f"{np.median(a):.2f} / {np.percentile(a, 99):.2f} / {a.max():.2f} | {np.mean(a > 1):.2%} | "
-              f"{np.mean(b > 1):.2%} | {1000 * np.concatenate(largest).max():.2f} | "
-              f"{1000 * np.concatenate(largest_before).max():.2f} |", flush=True)
+              f"{np.mean(b > 1):.2%} | {1000 * np.concatenate(largest[0]).max():.2f} | "
+              f"{1000 * np.concatenate(largest[1]).max():.2f} |", flush=True)
     return 0
 
 

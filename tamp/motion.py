@@ -116,12 +116,15 @@ def plan_path(scene: PlanningScene, qa, qb, timeout_s: float = RRT_TIMEOUT_S, vi
         return PathResult(None, "failed", "start configuration in collision", time.perf_counter() - t0)
     if not scene.free(qb):
         return PathResult(None, "failed", "goal configuration in collision", time.perf_counter() - t0)
-    # Shortest first (in joint space, through these ends): another state's path can be longer than needed here.
+    # Stored paths shortest first (in joint space, through these ends): another state's can be longer than needed.
     stored = sorted(([qa, *np.asarray(via, float), qb] for via in vias), key=_length)
-    for path in [None, *stored] if not vias_first else [*stored, None]:
-        if path is None and scene.path_free_dense([qa, qb]):
-            return PathResult([qa, qb], "direct", seconds=time.perf_counter() - t0, curves=[Curve([qa, qb])])
-        curves = None if path is None else free_curves(scene, path_curves(path))
+    direct = [qa, qb]
+    for path in [*stored, direct] if vias_first else [direct, *stored]:
+        if path is direct:
+            if scene.path_free_dense(direct):
+                return PathResult(direct, "direct", seconds=time.perf_counter() - t0, curves=[Curve(direct)])
+            continue
+        curves = free_curves(scene, path_curves(path))
         if curves is not None:
             return PathResult(path, "library", seconds=time.perf_counter() - t0, curves=curves)
     if not search:

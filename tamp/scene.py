@@ -116,10 +116,11 @@ class PlanningScene:
             edge_step_size=EDGE_STEP_RAD, env_collision_padding=PADDING_M, self_collision_padding=0.0,
             implicit_context_parallelism=Parallelism.Max())
         self.hand = self.plant.GetBodyByName("panda_hand", self.world.panda)
-        self._fingers = [self.plant.GetBodyByName(finger, self.world.panda) for finger in FINGERS]
-        self._arm_bodies = [b for b in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
-                            if self.plant.GetCollisionGeometriesForBody(b) and b.index() != self.hand.index()
-                            and b.name() not in FINGERS]
+        # The Panda's bodies with collision geometry, and those that keep each of `paddings` (held copies: the hand's)
+        self.colliding = [b for b in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
+                          if self.plant.GetCollisionGeometriesForBody(b)]
+        self._padded_bodies = [[b for b in self.colliding if _padded(b.name()) == k] for k in range(len(_PADDED))]
+        self._padded_bodies[_PADDED.index("hand")] += self.world.held
         self.set_paddings()
         # A held copy collides with what a shape on the hand would: not the hand, nor what the hand may touch
         # (the SRDF's pairs), nor the other copies (all hang at one spot far away).
@@ -158,13 +159,10 @@ class PlanningScene:
         # The bounding-box corners of every colliding arm body (in its frame) and of each held copy (in the
         # object's): how far they move between two checked configurations bounds every point's (gap_step).
         inspector = self.world.scene_graph.model_inspector()
-        boxes = [(self.arm_plant.GetBodyByName(body.name()), _box_corners(self.plant, inspector, body))
-                 for body in (self.plant.get_body(i) for i in self.plant.GetBodyIndices(self.world.panda))
-                 if self.plant.GetCollisionGeometriesForBody(body)]
-        # Which padding each box keeps (_PADDED: the arm's, the hand's, the fingers'); a held object's, the hand's.
-        roles = np.array([_PADDED.index("hand") if b.name() == "panda_hand" else
-                          _PADDED.index("fingers") if b.name() in FINGERS else _PADDED.index("arm") for b, _ in boxes])
-        self._arm_boxes = ([b for b, _ in boxes], np.array([c for _, c in boxes]), roles)
+        # With which of `paddings` each box keeps (a held object's: the hand's).
+        self._arm_boxes = ([self.arm_plant.GetBodyByName(body.name()) for body in self.colliding],
+                           np.array([_box_corners(self.plant, inspector, body) for body in self.colliding]),
+                           np.array([_padded(body.name()) for body in self.colliding]))
         self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
         self._box_poses = {}            # (what the hand holds, q) -> _box_pose's answer, the last few
         # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
@@ -233,11 +231,10 @@ class PlanningScene:
                      fingers_m: float = FINGER_PADDING_M) -> None:
         """Clearance the arm's links, the hand (and a held object) and the fingers keep from the environment in
         every check (`paddings`, in that order); the dense re-check's gaps follow (`box_gaps`)."""
-        for bodies, padding_m in ((self._arm_bodies, arm_m), ([self.hand, *self.world.held], hand_m),
-                                  (self._fingers, fingers_m)):
+        self.paddings = (arm_m, hand_m, fingers_m)
+        for bodies, padding_m in zip(self._padded_bodies, self.paddings):
             for body in bodies:
                 self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
-        self.paddings = (arm_m, hand_m, fingers_m)
 
     # --- checks --------------------------------------------------------------
     def free(self, q) -> bool:
@@ -465,6 +462,11 @@ def body_points(plant, inspector, body) -> np.ndarray:
         X_BG = inspector.GetPoseInFrame(geometry).GetAsMatrix4()
         points.append(local @ X_BG[:3, :3].T + X_BG[:3, 3])
     return np.vstack(points)
+
+
+def _padded(name: str) -> int:
+    """Which of `PlanningScene.paddings` (`_PADDED`) the Panda body `name` keeps."""
+    return _PADDED.index("hand" if name == "panda_hand" else "fingers" if name in FINGERS else "arm")
 
 
 def _box_corners(plant, inspector, body) -> np.ndarray:
