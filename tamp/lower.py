@@ -86,13 +86,11 @@ def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> 
     answers for points of it (within POSITION_TOL_M): tested at four points between each two."""
     p_a, p_b = X_a.translation(), X_b.translation()
     d = p_b - p_a
-    for qa, qb in zip(path[:-1], path[1:]):
-        for t in np.linspace(0, 1, 6)[1:-1]:
-            p = scene.tcp_pose(qa + (qb - qa) * t).translation()
-            s = np.clip(np.dot(p - p_a, d) / max(np.dot(d, d), 1e-12), 0, 1)
-            if np.linalg.norm(p - (p_a + s * d)) > tol_m:
-                return False
-    return True
+    path = np.asarray(path, float)
+    t = np.linspace(0, 1, 6)[1:-1, None, None]
+    p = scene.tcp_positions((path[:-1] + (path[1:] - path[:-1]) * t).reshape(-1, path.shape[1]))
+    s = np.clip((p - p_a) @ d / max(float(np.dot(d, d)), 1e-12), 0, 1)
+    return bool(np.all(np.linalg.norm(p - (p_a + s[:, None] * d), axis=1) <= tol_m))
 
 
 def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
@@ -309,7 +307,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
             continue
         segments, curves = found
         carrying = MoveLimits(TIMING_SHARE, CARRY_TCP_SPEED_M_S, CARRY_TCP_ACCEL_M_S2,
-                              lambda q: scene.tcp_pose(q).translation())
+                              scene.tcp_positions)
         pieces = [("gripper", name, name) if method == "gripper" else
                   ("move", curves[name], name, carrying if model == "held" else MoveLimits())
                   for name, method, path, model in segments]

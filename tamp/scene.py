@@ -17,6 +17,7 @@ from core.defaults import POSITION_MARGIN_RAD
 from scenes.layout import get_layout
 from scenes.robots import PANDA, Robot
 from scenes.rules import get_task
+from tamp.kinematics import body_poses, chain_of
 
 # Clearances (DRAKE-FACTS: at a grasp the fingertips are ~15 mm above the
 # table, so padding 0.01 + IK bound 0.01 makes every grasp infeasible).
@@ -46,6 +47,7 @@ TCP_IN_HAND = np.array([0.0, 0.0, 0.1034])   # centre of the finger pads in the 
 # pads can slip and land toppled, as it would spill in a real lab.
 CARRY_TILT_MAX_DEG = 30.0
 TILT_STEP_RAD = 0.02        # the finest a held object's tilt is tested along a path (near the limit)
+TILT_PROBE_RAD = 0.25       # a held object's tilt is first tested this often (in the leaning joints' turns), at once
 
 
 @dataclass(frozen=True)
@@ -158,19 +160,21 @@ class PlanningScene:
         self.arm_context = self.arm_plant.CreateDefaultContext()
         # The bounding-box corners of every colliding arm body (in its frame) and of each held copy (in the
         # object's): how far they move between two checked configurations bounds every point's (gap_step).
+        # Their bodies' poses come many configurations at once (tamp.kinematics: `_chain`'s bodies are these,
+        # then the hand, which carries a held object and the TCP).
         inspector = self.world.scene_graph.model_inspector()
-        # With which of `paddings` each box keeps (a held object's: the hand's).
-        self._arm_boxes = ([self.arm_plant.GetBodyByName(body.name()) for body in self.colliding],
-                           np.array([_box_corners(self.plant, inspector, body) for body in self.colliding]),
+        boxed = [self.arm_plant.GetBodyByName(body.name()) for body in self.colliding]
+        self._chain = chain_of(self.arm_plant, self.arm_context, [*boxed, self.arm_hand])
+        # Each box's body (in `_chain`), its corners there, and which of `paddings` it keeps (a held object's: the hand's).
+        self._arm_boxes = (np.arange(len(boxed)), np.array([_box_corners(self.plant, inspector, body) for body in self.colliding]),
                            np.array([_padded(body.name()) for body in self.colliding]))
         self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
-        self._box_poses = {}            # (what the hand holds, q) -> _box_pose's answer, the last few
         # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
         # last when there is one, moves with the hand).
         arm = self.arm_plant
         joints = sorted((arm.get_joint(i) for i in arm.GetJointIndices(self.arm_hand.model_instance())
                          if arm.get_joint(i).num_positions() == 1), key=lambda joint: joint.position_start())
-        boxed = [b.index() for b in self._arm_boxes[0]]
+        boxed = [b.index() for b in boxed]
         self._revolute = (np.array([boxed.index(j.child_body().index()) for j in joints]),
                           np.array([j.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4() for j in joints]),
                           np.array([j.revolute_axis() for j in joints]))
@@ -205,15 +209,15 @@ class PlanningScene:
             self._boxes = self._boxes_for(held)
         self._held_up = None if held is None else held[1].rotation().matrix()[:, 2].copy()
 
-    def _boxes_for(self, held) -> tuple[list, np.ndarray, np.ndarray]:
-        """The arm-plant bodies whose boxes bound the moving geometry, the boxes' corners in their frames, and
+    def _boxes_for(self, held) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The bodies (in `_chain`) whose boxes bound the moving geometry, the boxes' corners in their frames, and
         which padding each keeps: the arm's, and with `held` (index, X_HO) the held object's on the hand."""
         bodies, corners, roles = self._arm_boxes
         if held is None:
             return bodies, corners, roles
         X_HO = held[1].GetAsMatrix4()
         corners_H = self._held_boxes[held[0]] @ X_HO[:3, :3].T + X_HO[:3, 3]
-        return ([*bodies, self.arm_hand], np.concatenate([corners, corners_H[None]]),
+        return (np.append(bodies, len(self._chain.after) - 1), np.concatenate([corners, corners_H[None]]),
                 np.append(roles, _PADDED.index("hand")))
 
     def box_gaps(self) -> np.ndarray:
@@ -231,9 +235,10 @@ class PlanningScene:
                      fingers_m: float = FINGER_PADDING_M) -> None:
         """Clearance the arm's links, the hand (and a held object) and the fingers keep from the environment in
         every check (`paddings`, in that order); the dense re-check's gaps follow (`box_gaps`)."""
+        before = getattr(self, "paddings", (None,) * len(_PADDED))
         self.paddings = (arm_m, hand_m, fingers_m)
-        for bodies, padding_m in zip(self._padded_bodies, self.paddings):
-            for body in bodies:
+        for bodies, padding_m, was in zip(self._padded_bodies, self.paddings, before):
+            for body in bodies if padding_m != was else ():
                 self.checker.SetPaddingOneRobotBodyAllEnvironmentPairs(body.index(), padding_m)
 
     # --- checks --------------------------------------------------------------
@@ -255,29 +260,49 @@ class PlanningScene:
         R_WH = self.tcp_pose(q).rotation().matrix()      # the TCP frame is the hand's, shifted
         return float(np.arccos(np.clip((R_WH @ self._held_up)[2], -1.0, 1.0)))
 
+    def _tilts(self, qs) -> np.ndarray:
+        """`_tilt` at each of `qs`, at once."""
+        R_WH = body_poses(self._chain, qs, -1)[:, :3, :3]
+        return np.arccos(np.clip(R_WH[:, 2] @ self._held_up, -1.0, 1.0))
+
     def _upright_along(self, path) -> bool:
         """The held object upright within CARRY_TILT_MAX_DEG all along `path`.
 
         It turns with the hand, and the hand turns by at most the sum of the joints' turns (each turns it about
-        a unit axis; the first joint's, about the vertical, leans nothing: `_tilting`), so from a configuration
-        leaning by t nothing tips over before the other joints have turned CARRY_TILT_MAX_DEG - t between them:
-        the next configuration tested lies there, or near the limit TILT_STEP_RAD on in the joint that moves
-        most (as the test before did everywhere)."""
+        a unit axis; the first joint's, about the vertical, leans nothing: `_tilting`), so the lean changes no
+        faster than the other joints turn between them: a stretch between two tested configurations stays
+        upright when its turns fit within both ends' margins to the limit.  The leans are tested at every
+        TILT_PROBE_RAD of those turns along the path and at its end, at once, then at the middle of every
+        stretch they do not clear, at once, and so on; a stretch TILT_STEP_RAD long in the joint that moves most
+        is not cut further (near the limit, as the test before stepped)."""
         limit = np.radians(CARRY_TILT_MAX_DEG)
-        turns = np.abs(np.diff(np.asarray(path), axis=0))
+        path = np.asarray(path, float)
+        turns = np.abs(np.diff(path, axis=0))
         lengths = turns[:, self._tilting].sum(axis=1)
         finest = TILT_STEP_RAD * lengths / np.maximum(turns.max(axis=1), 1e-300)      # each segment's, in lengths
         ends = np.concatenate([[0.0], np.cumsum(lengths)])
-        at = 0.0
-        while True:
-            k = min(int(np.searchsorted(ends, at, side="right")) - 1, len(lengths) - 1)
-            t = (at - ends[k]) / lengths[k] if lengths[k] > 0 else 1.0
-            lean = self._tilt(path[k] + (path[k + 1] - path[k]) * min(t, 1.0))
-            if lean > limit:
-                return False
-            if at >= ends[-1]:
+
+        def leans_at(x) -> tuple[np.ndarray, np.ndarray]:
+            """The leans at turns x from the start, and the segments they lie on."""
+            k = np.minimum(np.searchsorted(ends, x, side="right") - 1, len(lengths) - 1)
+            t = np.where(lengths[k] > 0, (x - ends[k]) / np.maximum(lengths[k], 1e-300), 1.0)
+            return self._tilts(path[k] + (path[k + 1] - path[k]) * np.minimum(t, 1.0)[:, None]), k
+
+        marks = np.append(np.arange(0.0, ends[-1], TILT_PROBE_RAD), ends[-1])
+        leans, segments = leans_at(marks)
+        while not np.any(leans > limit):
+            margins = limit - leans
+            widths = np.diff(marks)
+            cut = (widths > margins[:-1] + margins[1:]) & (widths > finest[segments[:-1]])
+            if not cut.any():
                 return True
-            at = min(at + max(limit - lean, finest[k], 1e-9), ends[-1])
+            middles = (marks[:-1][cut] + marks[1:][cut]) / 2
+            more, where = leans_at(middles)
+            order = np.argsort(np.concatenate([marks, middles]), kind="stable")
+            marks = np.concatenate([marks, middles])[order]
+            leans = np.concatenate([leans, more])[order]
+            segments = np.concatenate([segments, where])[order]
+        return False
 
     def path_free_dense(self, path, gap_m: float | None = None) -> bool:
         """Collision-free at every configuration of `dense_samples(path, gap_m)`, and a held object upright all
@@ -353,7 +378,7 @@ class PlanningScene:
             m = int(np.ceil(largest / GAP_PROBE_RAD))
             if m == 0:
                 return np.inf
-            corners = np.array([self._box_pose(path[0] + heading * (k / m))[0] for k in range(m + 1)])
+            corners = self._box_poses(path[0] + heading * (np.arange(m + 1) / m)[:, None])[0]
             chords = np.linalg.norm(np.diff(corners, axis=0), axis=3).max(axis=(0, 2))      # each body's longest
             rate = float(np.max(chords / gaps)) * m / largest
         else:
@@ -365,48 +390,43 @@ class PlanningScene:
             headings = turns[moving] / largest[moving, None]
             along = np.concatenate([[0.0], np.cumsum(largest)])
             probes = [*np.searchsorted(along, np.arange(0.0, along[-1], CURVE_PROBE_RAD)), len(path) - 1]
-            jacobians = [self._corner_jacobian(path[k]) for k in probes]
+            jacobians = self._corner_jacobians(path[probes])
             before = np.searchsorted(np.asarray(probes[:-1]), moving, side="right") - 1      # each step's probes
             rate = 0.0
             for k in np.unique(before):         # each step's headings at the probes either side of it, only
                 turning = headings[before == k].T
-                for jacobian in jacobians[k:k + 2]:
-                    speeds = np.linalg.norm(jacobian @ turning, axis=1).reshape(len(gaps), -1, turning.shape[1])
-                    rate = max(rate, float(np.max(speeds.max(axis=1) / gaps[:, None])))
+                speeds = np.linalg.norm(jacobians[k:k + 2] @ turning, axis=2).reshape(-1, len(gaps), 8, turning.shape[1])
+                rate = max(rate, float(np.max(speeds.max(axis=2) / gaps[None, :, None])))
         return 1.0 / (GAP_SAFETY * rate) if rate > 0 else np.inf
 
-    def _corner_jacobian(self, q) -> np.ndarray:
-        """d(box corners)/dq at `q`, (n, 3, 7): each joint turns the corners of the bodies outboard of it about
-        its axis."""
-        P, X = self._box_pose(q)
+    def _corner_jacobians(self, qs) -> np.ndarray:
+        """d(box corners)/dq at each of `qs`, (configurations, corners, 3, 7): each joint turns the corners of the
+        bodies outboard of it about its axis."""
+        P, X = self._box_poses(qs)                     # (m, b, 8, 3), (m, b, 4, 4)
         child, X_CM, axis = self._revolute             # each joint's frame on its child (a boxed body), its axis
-        X_WM = X[child] @ X_CM
-        axes = np.matmul(X_WM[:, :3, :3], axis[:, :, None])[:, :, 0]
-        velocity = _cross(axes[None, None], P[:, :, None, :] - X_WM[None, None, :, :3, 3])   # (b, 8, 7, 3)
-        velocity *= self._outboard[:len(P), None, :, None]
-        return velocity.reshape(-1, len(axes), 3).transpose(0, 2, 1)
+        X_WM = X[:, child] @ X_CM
+        axes = np.matmul(X_WM[..., :3, :3], axis[:, :, None])[..., 0]                     # (m, 7, 3)
+        velocity = _cross(axes[:, None, None], P[:, :, :, None, :] - X_WM[:, None, None, :, :3, 3])   # (m, b, 8, 7, 3)
+        velocity *= self._outboard[:P.shape[1], None, :, None]
+        return velocity.reshape(len(P), -1, axes.shape[1], 3).transpose(0, 1, 3, 2)
 
-    def _box_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """The boxes' corners in the world at `q`, (bodies, 8, 3), and their bodies' poses, (bodies, 4, 4), not to
-        be modified: the last few are kept (~35 us each; chained moves measure the configuration between them
-        twice)."""
-        q = np.asarray(q, float)
-        key = (self._held, q.tobytes())
-        if key in self._box_poses:
-            return self._box_poses[key]
+    def _box_poses(self, qs) -> tuple[np.ndarray, np.ndarray]:
+        """The boxes' corners in the world at each of `qs`, (configurations, boxes, 8, 3), and their bodies' poses,
+        (configurations, boxes, 4, 4)."""
         bodies, corners, _ = self._boxes
-        self.arm_plant.SetPositions(self.arm_context, q)
-        X = np.array([self.arm_plant.EvalBodyPoseInWorld(self.arm_context, b).GetAsMatrix4() for b in bodies])
-        if len(self._box_poses) >= 64:
-            self._box_poses.clear()
-        self._box_poses[key] = (np.matmul(corners, X[:, :3, :3].transpose(0, 2, 1)) + X[:, None, :3, 3], X)
-        return self._box_poses[key]
+        X = body_poses(self._chain, qs, bodies)
+        return np.matmul(corners[None], X[..., :3, :3].swapaxes(-1, -2)) + X[:, :, None, :3, 3], X
 
     # --- kinematics ------------------------------------------------------------
     def tcp_pose(self, q):
         """X_W(tcp): the hand frame moved to the centre of the finger pads."""
         self.arm_plant.SetPositions(self.arm_context, np.asarray(q, float))
         return self.arm_plant.EvalBodyPoseInWorld(self.arm_context, self.arm_hand) @ self._X_HT
+
+    def tcp_positions(self, qs) -> np.ndarray:
+        """The TCP's position at each of `qs`, (configurations, 3)."""
+        X_WH = body_poses(self._chain, qs, -1)
+        return X_WH[:, :3, :3] @ TCP_IN_HAND + X_WH[:, :3, 3]
 
     def full_variables(self, prog, q_vars) -> np.ndarray:
         """The checker's q as variables of `prog`: the arm's `q_vars`, and the objects' held where they stand

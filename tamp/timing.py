@@ -100,6 +100,7 @@ class Curve:
         self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
         self.length = float(self.knots[-1])
         self.spline = NaturalCubic(self.knots, self.points) if len(self.points) > 2 else None
+        self._samples = None
 
     @property
     def straight(self) -> bool:
@@ -119,10 +120,14 @@ class Curve:
         return [self.points[0] + s[:, None] * u if order == 0 else
                 np.broadcast_to(u if order == 1 else np.zeros_like(u), (len(s), len(u))) for order in orders]
 
-    def samples(self, per_interval: int = _DEVIATION_SAMPLES) -> np.ndarray:
-        """Arc lengths covering every knot interval finely, knots included."""
-        parts = [np.linspace(a, b, per_interval, endpoint=False) for a, b in zip(self.knots[:-1], self.knots[1:])]
-        return np.concatenate([*parts, [self.length]])
+    def samples(self) -> np.ndarray:
+        """Arc lengths covering every knot interval finely (_DEVIATION_SAMPLES each), knots included (read-only)."""
+        if self._samples is None:
+            fractions = np.arange(_DEVIATION_SAMPLES) / _DEVIATION_SAMPLES
+            s = (self.knots[:-1, None] + np.diff(self.knots)[:, None] * fractions).ravel()
+            self._samples = np.append(s, self.length)
+            self._samples.flags.writeable = False
+        return self._samples
 
     def deviation(self) -> float:
         """Largest per-joint distance of the curve from the straight segments at the same arc length."""
@@ -171,8 +176,8 @@ def _split(points: np.ndarray, tol_rad: float) -> list[Curve]:
 class MoveLimits:
     """How fast one move may go: a share of the robot's joint limits, and for a carried object caps on the TCP.
 
-    `share`: of all three joint limits, or (velocity, acceleration, jerk) shares; `tcp_of(q)` gives the TCP's
-    position (m) where a cap is set."""
+    `share`: of all three joint limits, or (velocity, acceleration, jerk) shares; `tcp_of(qs)` gives the TCP's
+    positions (m), (configurations, 3), where a cap is set."""
     share: object = TIMING_SHARE
     tcp_speed_m_s: float | None = None
     tcp_accel_m_s2: float | None = None
@@ -189,7 +194,7 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
     v, a, j = (f * robot.limits(kind) for f, kind in zip(shares, "vaj"))
     s = curve.samples()
     if curve.straight:          # dq/ds is the segment's direction all along
-        d1 = np.maximum(np.abs(curve.derivatives(s[:1], (1,))[0][0]), 1e-9)
+        d1 = np.maximum(np.abs(curve.points[1] - curve.points[0]) / max(curve.length, 1e-300), 1e-9)
         s_dot, s_ddot, s_dddot = float(np.min(v / d1)), float(np.min(a / d1)), float(np.min(j / d1))
     else:
         d1, d2, d3 = (np.maximum(np.max(np.abs(d), axis=0), 1e-9) for d in curve.derivatives(s, (1, 2, 3)))
@@ -199,16 +204,29 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
         s_dddot = float(np.min(j / 3 / d1))
     if limits.tcp_of is not None and (limits.tcp_speed_m_s or limits.tcp_accel_m_s2):
         # TCP speed |dp/ds| s', acceleration at most |dp/ds| s'' + |d2p/ds2| s'^2 (half the cap each)
-        p = np.array([limits.tcp_of(q) for q in curve.at(s)])
-        dp = np.gradient(p, s, axis=0)
-        c1 = max(float(np.max(np.linalg.norm(dp, axis=1))), 1e-9)
-        c2 = max(float(np.max(np.linalg.norm(np.gradient(dp, s, axis=0), axis=1))), 1e-9)
+        p = np.asarray(limits.tcp_of(curve.at(s)), float)
+        dp = _gradient(p, s)
+        c1 = max(float(np.sqrt(np.max(np.sum(dp * dp, axis=1)))), 1e-9)
+        d2p = _gradient(dp, s)
+        c2 = max(float(np.sqrt(np.max(np.sum(d2p * d2p, axis=1)))), 1e-9)
         if limits.tcp_speed_m_s:
             s_dot = min(s_dot, limits.tcp_speed_m_s / c1)
         if limits.tcp_accel_m_s2:
             s_dot = min(s_dot, float(np.sqrt(limits.tcp_accel_m_s2 / 2 / c2)))
             s_ddot = min(s_ddot, limits.tcp_accel_m_s2 / 2 / c1)
     return s_dot, s_ddot, s_dddot
+
+
+def _gradient(f: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """df/dx along the first axis at the samples x (increasing, at least two): numpy's gradient (second-order
+    differences inside, first-order at the ends) without its generality, which costs ~40 us a call."""
+    out = np.empty_like(f)
+    h = np.diff(x)[:, None]
+    out[0], out[-1] = (f[1] - f[0]) / h[0], (f[-1] - f[-2]) / h[-1]
+    if len(x) > 2:
+        hl, hr = h[:-1], h[1:]
+        out[1:-1] = (hl * hl * f[2:] - hr * hr * f[:-2] + (hr * hr - hl * hl) * f[1:-1]) / (hl * hr * (hl + hr))
+    return out
 
 
 def profile_states(profile, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -247,6 +265,11 @@ def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimi
     s, sd, sdd = profile_states(profile, np.arange(n + 1) * SAMPLE_DT)
     s = np.clip(s, 0.0, curve.length)
     s[0], s[-1], sd[[0, -1]], sdd[[0, -1]] = 0.0, curve.length, 0.0, 0.0
+    if curve.straight:          # q'' = dq/ds s'' alone
+        u = (curve.points[1] - curve.points[0]) / max(curve.length, 1e-300)
+        q = curve.points[0] + s[:, None] * u
+        q[-1] = curve.points[-1]
+        return q, sd[:, None] * u, sdd[:, None] * u
     q, d1, d2 = curve.derivatives(s)
     q[0], q[-1] = curve.points[0], curve.points[-1]
     return q, d1 * sd[:, None], d2 * (sd ** 2)[:, None] + d1 * sdd[:, None]

@@ -390,8 +390,9 @@ def test_the_first_joint_leans_no_held_object_so_its_turns_cost_no_tilt_tests(mo
             turned[0] = rng.uniform(scene.lower[0], scene.upper[0])
             assert abs(scene._tilt(q) - scene._tilt(turned)) < 1e-9
         tests = []
-        tilt = scene._tilt
+        tilt, tilts = scene._tilt, scene._tilts
         monkeypatch.setattr(scene, "_tilt", lambda q: tests.append(q) or tilt(q))
+        monkeypatch.setattr(scene, "_tilts", lambda qs: tests.extend(qs) or tilts(qs))
         base, shoulder = scene.home.copy(), scene.home.copy()
         base[0] += 2.0
         shoulder[1] -= 0.3                      # the shoulder: leans it by ~17 degrees

@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT
 from scenes.robots import FR3, LIMIT_EPS, PANDA, ROBOTS
 from scenes.rules import Action
-from tamp.timing import SAMPLE_DT, NaturalCubic, build_trajectory, path_curves, profile_states
+from tamp.timing import SAMPLE_DT, NaturalCubic, _gradient, build_trajectory, path_curves, profile_states
 from tamp.trajectory_check import Motion, check_file, check_motions, derivatives
 
 SHARE = 0.9
@@ -287,3 +287,12 @@ def test_free_curves_checks_what_the_arm_runs_a_spline_or_where_it_touches_the_s
     assert on_spline is not None and len(on_spline) == 4 and all(c.straight for c in on_spline)
     assert free_curves(_Walls(0.002, 0.004), path_curves(zigzag)) is None
     assert len(free_curves(_Walls(0.1, 0.2), path_curves(zigzag))) == 1       # nothing in the way
+
+
+def test_the_carry_caps_gradient_is_numpys():
+    """The TCP caps' finite differences (tamp.timing._gradient, written out for speed) are numpy's gradient."""
+    rng = np.random.default_rng(2)
+    for n in (2, 3, 13, 40):
+        x = np.cumsum(rng.uniform(0.01, 0.2, n))
+        f = rng.normal(size=(n, 3))
+        assert np.allclose(_gradient(f, x), np.gradient(f, x, axis=0), rtol=1e-10, atol=1e-10)
