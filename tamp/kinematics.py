@@ -3,8 +3,9 @@
 Drake answers one configuration a call: ~35 us for the ten boxed bodies of the Panda (SetPositions, then one
 EvalBodyPoseInWorld and GetAsMatrix4 a body through pybind).  The dense re-check's gap steps, the line test of
 straight moves and a carried move's TCP caps each need tens of configurations, known in advance; numpy takes
-them together in ~30-60 us.  Single configurations (the held object's tilt, stepped one answer at a time) stay
-with Drake.  A test holds both to the same poses.
+them together in ~30-60 us, as does the held object's tilt test, a batch of leans at a time.  Single
+configurations (OMPL's validity test, the TCP of one IK answer) stay with Drake.  A test holds both to the same
+poses.
 """
 from __future__ import annotations
 
@@ -45,8 +46,9 @@ def chain_of(plant, context, bodies) -> Chain:
             K[:3, :3] = [[0, -z, y], [z, 0, -x], [-y, x, 0]]
             P.append([A @ B, A @ K @ B, A @ K @ K @ B])
             links.append(joint.child_body())
-        # Joint k's transform relative to the chain at q = 0: T_k(q) = inv(X_W(child k-1)) X_W(child k)(q), so that
-        # X_W(child k) = X_W(child k-1) @ T_k.  P above is in world terms; bring each into its parent link's frame.
+        # X_W(child k) = X_W(parent k) X_PF R(q_k) X_MC with R = I + sin K + (1 - cos) K^2, and joint k's parent
+        # rides on child k-1 (checked below): so X_W(child k) = X_W(child k-1) @ T_k, where T_k is P above (taken at
+        # q = 0, in the world) brought into child k-1's frame at q = 0.
         X_child0 = [plant.EvalBodyPoseInWorld(context, link).GetAsMatrix4() for link in links]
         parents = [np.eye(4)] + X_child0[:-1]
         P = np.array([[np.linalg.inv(parents[k]) @ p for p in P[k]] for k in range(len(joints))])
@@ -68,7 +70,7 @@ def chain_of(plant, context, bodies) -> Chain:
 
 def body_poses(chain: Chain, qs, which=None) -> np.ndarray:
     """X_W of each of the chain's bodies (or those `which` indexes) at each configuration,
-    (configurations, bodies, 4, 4)."""
+    (configurations, bodies, 4, 4); (configurations, 4, 4) for one body's index."""
     qs = np.atleast_2d(np.asarray(qs, float))
     m, n = qs.shape
     s, c = np.sin(qs)[:, :, None, None], 1.0 - np.cos(qs)[:, :, None, None]

@@ -165,8 +165,11 @@ class PlanningScene:
         inspector = self.world.scene_graph.model_inspector()
         boxed = [self.arm_plant.GetBodyByName(body.name()) for body in self.colliding]
         self._chain = chain_of(self.arm_plant, self.arm_context, [*boxed, self.arm_hand])
-        # Each box's body (in `_chain`), its corners there, and which of `paddings` it keeps (a held object's: the hand's).
-        self._arm_boxes = (np.arange(len(boxed)), np.array([_box_corners(self.plant, inspector, body) for body in self.colliding]),
+        self._hand_in_chain = len(boxed)
+        # Each box's body (in `_chain`), its corners there, and which of `paddings` it keeps (a held object's: the
+        # hand's).
+        self._arm_boxes = (np.arange(len(boxed)),
+                           np.array([_box_corners(self.plant, inspector, body) for body in self.colliding]),
                            np.array([_padded(body.name()) for body in self.colliding]))
         self._held_boxes = [_box_corners(self.plant, inspector, copy) for copy in self.world.held]
         # Each arm joint (child body, its frame there, axis) and which boxed bodies it moves (a held object's box,
@@ -217,7 +220,7 @@ class PlanningScene:
             return bodies, corners, roles
         X_HO = held[1].GetAsMatrix4()
         corners_H = self._held_boxes[held[0]] @ X_HO[:3, :3].T + X_HO[:3, 3]
-        return (np.append(bodies, len(self._chain.after) - 1), np.concatenate([corners, corners_H[None]]),
+        return (np.append(bodies, self._hand_in_chain), np.concatenate([corners, corners_H[None]]),
                 np.append(roles, _PADDED.index("hand")))
 
     def box_gaps(self) -> np.ndarray:
@@ -262,7 +265,7 @@ class PlanningScene:
 
     def _tilts(self, qs) -> np.ndarray:
         """`_tilt` at each of `qs`, at once."""
-        R_WH = body_poses(self._chain, qs, -1)[:, :3, :3]
+        R_WH = body_poses(self._chain, qs, self._hand_in_chain)[:, :3, :3]
         return np.arccos(np.clip(R_WH[:, 2] @ self._held_up, -1.0, 1.0))
 
     def _upright_along(self, path) -> bool:
@@ -394,8 +397,8 @@ class PlanningScene:
             before = np.searchsorted(np.asarray(probes[:-1]), moving, side="right") - 1      # each step's probes
             rate = 0.0
             for k in np.unique(before):         # each step's headings at the probes either side of it, only
-                turning = headings[before == k].T
-                speeds = np.linalg.norm(jacobians[k:k + 2] @ turning, axis=2).reshape(-1, len(gaps), 8, turning.shape[1])
+                turning, probed = headings[before == k].T, jacobians[k:k + 2]
+                speeds = np.linalg.norm(probed @ turning, axis=2).reshape(len(probed), len(gaps), -1, turning.shape[1])
                 rate = max(rate, float(np.max(speeds.max(axis=2) / gaps[None, :, None])))
         return 1.0 / (GAP_SAFETY * rate) if rate > 0 else np.inf
 
@@ -425,7 +428,7 @@ class PlanningScene:
 
     def tcp_positions(self, qs) -> np.ndarray:
         """The TCP's position at each of `qs`, (configurations, 3)."""
-        X_WH = body_poses(self._chain, qs, -1)
+        X_WH = body_poses(self._chain, qs, self._hand_in_chain)
         return X_WH[:, :3, :3] @ TCP_IN_HAND + X_WH[:, :3, 3]
 
     def full_variables(self, prog, q_vars) -> np.ndarray:

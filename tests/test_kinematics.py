@@ -23,7 +23,8 @@ def test_the_chain_places_every_body_where_drake_does():
     for q, X_q in zip(qs, X):
         scene.arm_plant.SetPositions(scene.arm_context, q)
         for body, X_b in zip(bodies, X_q):
-            assert np.abs(scene.arm_plant.EvalBodyPoseInWorld(scene.arm_context, body).GetAsMatrix4() - X_b).max() < 1e-12
+            X_drake = scene.arm_plant.EvalBodyPoseInWorld(scene.arm_context, body).GetAsMatrix4()
+            assert np.abs(X_drake - X_b).max() < 1e-12
     assert np.array_equal(body_poses(chain, qs, [2, 5]), X[:, [2, 5]])
     assert np.array_equal(body_poses(chain, qs, -1), X[:, -1])
 
