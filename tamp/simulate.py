@@ -81,11 +81,16 @@ class Simulation:
         self.diagram = builder.Build()
         self.simulator = Simulator(self.diagram)
         self.context = self.simulator.get_mutable_context()
+        self._fresh = self.context.Clone()      # as built: what reset() starts from
         self.plant = self.world.plant
         self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
 
     # --- set-up and stepping ------------------------------------------------
     def reset(self, poses: list[ObjectPose], q_arm) -> None:
+        """The arm at rest at `q_arm`, the objects at rest at `poses`, and nothing kept from what ran before: the
+        plant's memory of its last step (which its next step reads) and the objects' velocities are reset with the
+        rest of the state, so an action's outcome does not depend on what this simulation ran earlier."""
+        self.context.SetTimeStateAndParametersFrom(self._fresh)
         q = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN, FINGER_OPEN]])
         self.plant.SetPositions(self.plant_context, self.world.panda, q)
         self.plant.SetVelocities(self.plant_context, self.world.panda, np.zeros(len(q)))

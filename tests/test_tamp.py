@@ -542,3 +542,24 @@ def test_the_export_formatted_in_the_worker_is_byte_for_byte_the_one_formatted_h
     doc = json.loads((folder / "trajectory.json").read_text())
     traj = result.motions[0].trajectory
     assert doc["q"] == np.round(traj.q, 9).tolist() and doc["t"] == np.round(traj.t, 6).tolist()
+
+
+def test_a_reset_simulation_forgets_what_it_ran_before():
+    """The plant keeps a memory of its last step that its next step reads, and the objects keep their velocities:
+    reset() clears both, so one action simulated again from the same poses, after another, ends exactly as it did."""
+    from tamp.simulate import Simulation
+    task = "box_manipulation"
+    state, actions = CASES[task]
+    scene, sim = planning_scene(task), Simulation(task)
+    poses = poses_for_state(task, state)
+    first = lower_action(scene, poses, actions[0], scene.home)
+    other = lower_action(scene, poses, get_task(task).legal_actions(state)[-1], scene.home)
+    assert first.ok and other.ok and other.action != first.action
+
+    def ends(motion) -> np.ndarray:
+        sim.reset(poses, scene.home)
+        return np.array([reading.xyz for reading in sim.run(motion.trajectory).readings])
+
+    before = ends(first)
+    ends(other)
+    assert np.array_equal(ends(first), before)
