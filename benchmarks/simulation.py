@@ -117,13 +117,18 @@ def main() -> int:
             bar.update(attempted)
         bar.close()
         wall = time.perf_counter() - t0
-        e = np.array(errors) * 1000
+        e = [1000 * error for error in errors]
         print(f"| {task} | {_physics_label(get_layout(task))} | {done} | {100 * ok / done:.1f} % | "
               f"{sim_time / sim_wall:.2f} | "
-              f"{np.median(e):.1f} | {e.max():.1f} | {wall / done:.1f} |", flush=True)
+              f"{_mm(np.median, e)} | {_mm(np.max, e)} | {wall / done:.1f} |", flush=True)
         for line in failures[:10]:
             print(f"  FAILED {task} {line}", file=sys.stderr)
     return 0
+
+
+def _mm(statistic, errors: list) -> str:
+    """A placement statistic in mm, or "-" when no moved object stood in a cell (every transition failed)."""
+    return f"{statistic(errors):.1f}" if errors else "-"
 
 
 def _versus(args) -> int:
@@ -179,8 +184,8 @@ def _versus(args) -> int:
         bar.close()
         for physics, i in ((ours, 0), (theirs, 1)):
             print(f"| {task} | {_physics_label(physics)}{' (layout)' if i == 0 else ''} | {done} | "
-                  f"{100 * ok[i] / done:.1f} % | {sim_s[i] / sum(wall[i]):.2f} | {np.median(errors[i]):.1f} | "
-                  f"{np.max(errors[i]):.1f} |", flush=True)
+                  f"{100 * ok[i] / done:.1f} % | {sim_s[i] / sum(wall[i]):.2f} | {_mm(np.median, errors[i])} | "
+                  f"{_mm(np.max, errors[i])} |", flush=True)
         ratios.append(f"{task} {sum(wall[1]) / sum(wall[0]):.2f} (per action, median "
                       f"{np.median(np.array(wall[1]) / np.array(wall[0])):.2f})")
     print("\nWall time of the other physics over the layout's, the same actions: " + "; ".join(ratios))
