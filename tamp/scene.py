@@ -181,8 +181,7 @@ class PlanningScene:
         self._revolute = (np.array([boxed.index(j.child_body().index()) for j in joints]),
                           np.array([j.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4() for j in joints]),
                           np.array([j.revolute_axis() for j in joints]))
-        moved = [set(arm.GetBodiesKinematicallyAffectedBy([j.index()])) for j in joints]
-        self._outboard = np.array([[b in m for m in moved] for b in [*boxed, self.arm_hand.index()]], float)
+        self._outboard = (self._chain.after[:, None] >= np.arange(len(joints))).astype(float)    # `_chain`'s bodies
         # Which joints can lean a held object: one turning about the vertical on a body fixed to the world (the
         # Panda's first) turns everything outboard of it about the vertical, which leaves every lean as it was.
         fixed = {b.index() for b in arm.GetBodiesWeldedTo(arm.world_body())}

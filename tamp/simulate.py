@@ -93,11 +93,9 @@ class Simulation:
         self.context.SetTimeStateAndParametersFrom(self._fresh)
         q = np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN, FINGER_OPEN]])
         self.plant.SetPositions(self.plant_context, self.world.panda, q)
-        self.plant.SetVelocities(self.plant_context, self.world.panda, np.zeros(len(q)))
         for pose in poses:
             self.plant.SetFreeBodyPose(self.plant_context, self.world.objects[pose.index], pose.transform())
         self.commanded.hold(np.concatenate([np.asarray(q_arm, float), [FINGER_OPEN]]))
-        self.context.SetTime(0.0)
         self.simulator.Initialize()
 
     def _gripper_command(self, trajectory: Trajectory) -> np.ndarray:

@@ -100,6 +100,8 @@ class Curve:
         self.knots = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points, axis=0), axis=1))])
         self.length = float(self.knots[-1])
         self.spline = NaturalCubic(self.knots, self.points) if len(self.points) > 2 else None
+        # a straight curve's dq/ds, constant along it
+        self.direction = None if self.spline else (self.points[-1] - self.points[0]) / max(self.length, 1e-300)
         self._samples = None
 
     @property
@@ -116,7 +118,7 @@ class Curve:
         s = np.clip(np.atleast_1d(np.asarray(s, float)), 0.0, self.length)
         if self.spline is not None:
             return self.spline.derivatives(s, orders)
-        u = (self.points[1] - self.points[0]) / max(self.length, 1e-300)
+        u = self.direction
         return [self.points[0] + s[:, None] * u if order == 0 else
                 np.broadcast_to(u if order == 1 else np.zeros_like(u), (len(s), len(u))) for order in orders]
 
@@ -194,7 +196,7 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
     v, a, j = (f * robot.limits(kind) for f, kind in zip(shares, "vaj"))
     s = curve.samples()
     if curve.straight:          # dq/ds is the segment's direction all along
-        d1 = np.maximum(np.abs(curve.points[1] - curve.points[0]) / max(curve.length, 1e-300), 1e-9)
+        d1 = np.maximum(np.abs(curve.direction), 1e-9)
         s_dot, s_ddot, s_dddot = float(np.min(v / d1)), float(np.min(a / d1)), float(np.min(j / d1))
     else:
         d1, d2, d3 = (np.maximum(np.max(np.abs(d), axis=0), 1e-9) for d in curve.derivatives(s, (1, 2, 3)))
@@ -266,7 +268,7 @@ def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimi
     s = np.clip(s, 0.0, curve.length)
     s[0], s[-1], sd[[0, -1]], sdd[[0, -1]] = 0.0, curve.length, 0.0, 0.0
     if curve.straight:          # q'' = dq/ds s'' alone
-        u = (curve.points[1] - curve.points[0]) / max(curve.length, 1e-300)
+        u = curve.direction
         q = curve.points[0] + s[:, None] * u
         q[-1] = curve.points[-1]
         return q, sd[:, None] * u, sdd[:, None] * u
