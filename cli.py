@@ -5,6 +5,10 @@ stderr), 3 a plan or execution that ran and failed its verdict.
 """
 from __future__ import annotations
 
+if __name__ == "__main__":     # first of all: a restart on mimalloc (Drake's physics ~1.2x faster) repeats nothing
+    from core.allocator import use_mimalloc
+    use_mimalloc()
+
 import argparse
 import atexit
 import json

@@ -27,6 +27,9 @@ import numpy as np
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if __name__ == "__main__":     # as cli.py runs: on mimalloc where installed (VISUAL_TAMP_ALLOCATOR=system: not)
+    from core.allocator import use_mimalloc
+    use_mimalloc()
 
 from scenes.layout import LAYOUTS, get_layout  # noqa: E402
 from scenes.rules import TASKS, get_task    # noqa: E402
