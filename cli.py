@@ -5,10 +5,6 @@ stderr), 3 a plan or execution that ran and failed its verdict.
 """
 from __future__ import annotations
 
-if __name__ == "__main__":     # first of all: a restart on mimalloc (Drake's physics ~1.2x faster) repeats nothing
-    from core.allocator import use_mimalloc
-    use_mimalloc()
-
 import argparse
 import atexit
 import json
@@ -532,16 +528,27 @@ def _uses_drake(args) -> bool:
     return not (args.command == "check-trajectory" or (args.command == "plan" and args.no_sim))
 
 
+def _simulates(args) -> bool:
+    """Whether the command runs the physics, which mimalloc makes 1.11-1.15x faster; the restart costs the others
+    ~0.09 s (`plan --no-sim` 0.42 -> 0.51 s), so they stay on glibc's malloc."""
+    return args.command in ("execute", "demo") or (args.command == "plan" and not args.no_sim)
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, restart_on_mimalloc: bool = False) -> int:
+    """`restart_on_mimalloc`: as the process's entry point, start again on mimalloc before a command that
+    simulates (core/allocator.py; only the parsing is repeated)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as done:              # --help (0) or a usage error, already said in one line (2)
         return int(done.code or 0)
+    if restart_on_mimalloc and _simulates(args):
+        from core.allocator import use_mimalloc
+        use_mimalloc()
     if _uses_drake(args):
         import logging
         import pydrake.common  # noqa: F401  (sets up Drake's "drake" Python logger first)
@@ -578,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    code = main()
+    code = main(restart_on_mimalloc=True)
     # Every file is closed by now (each written to a temporary file and renamed).  Run the exit handlers (Ray's
     # shutdown among them) and leave without the interpreter's teardown: it freed Drake's worlds and renderers
     # object by object, ~0.17 s of a simulated plan (0.05-0.06 s from main's return to the process's end without

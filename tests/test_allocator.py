@@ -42,12 +42,22 @@ def test_the_system_allocator_on_request():
     assert not seen["mapped"] and seen["preload"] is None
 
 
-def test_cli_runs_on_mimalloc_and_answers_as_before():
-    environ = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
-    on = subprocess.run([sys.executable, "cli.py", "tasks", "--json"], capture_output=True, text=True, cwd=ROOT,
-                        env=environ | {"MIMALLOC_VERBOSE": "1", CHOICE_ENV: ""})
-    off = subprocess.run([sys.executable, "cli.py", "tasks", "--json"], capture_output=True, text=True, cwd=ROOT,
-                         env=environ | {"MIMALLOC_VERBOSE": "1", CHOICE_ENV: "system"})
-    assert on.returncode == off.returncode == 0
+def _cli(*args, **env) -> subprocess.CompletedProcess:
+    environ = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", CHOICE_ENV)} | {"MIMALLOC_VERBOSE": "1"}
+    return subprocess.run([sys.executable, "cli.py", *args], capture_output=True, text=True, cwd=ROOT,
+                          env=environ | env)
+
+
+def test_cli_restarts_on_mimalloc_only_for_a_command_that_simulates():
+    # a bad start state is refused after the restart, at once: the restart happened or not by then
+    bad = ("execute", "--task", "box_manipulation", "--start-state", "12", "--actions", "0-1")
+    on, off = _cli(*bad), _cli(*bad, **{CHOICE_ENV: "system"})
+    assert on.returncode == off.returncode == 2
     assert "mimalloc" in on.stderr and "mimalloc" not in off.stderr
-    assert json.loads(on.stdout) == json.loads(off.stdout)
+    assert on.stderr.strip().splitlines()[-1] == off.stderr.strip().splitlines()[-1]    # the same one-line refusal
+    images = ("plan", "--start", "missing.png", "--goal", "missing.png")
+    simulated, roadmap_only = _cli(*images), _cli(*images, "--no-sim")
+    assert simulated.returncode == roadmap_only.returncode == 2
+    assert "mimalloc" in simulated.stderr and "mimalloc" not in roadmap_only.stderr
+    listed = _cli("tasks", "--json")        # nothing to simulate: no restart
+    assert listed.returncode == 0 and "mimalloc" not in listed.stderr and json.loads(listed.stdout)
