@@ -540,7 +540,7 @@ def _interrupt(signum, frame):
 
 def main(argv: list[str] | None = None, *, restart_on_mimalloc: bool = False) -> int:
     """`restart_on_mimalloc`: as the process's entry point, start again on mimalloc before a command that
-    simulates (core/allocator.py; only the parsing is repeated)."""
+    simulates (core/allocator.py; the restart repeats the interpreter's start and the parsing, nothing heavier)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

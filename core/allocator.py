@@ -2,9 +2,10 @@
 
 Drake's contact solver makes and frees small buffers at every physics step: malloc and free were ~20 % of a
 shelf action's native samples (py-spy).  Preloaded, mimalloc gives the same physics, bit for bit, 1.11-1.15x
-faster on fresh seed 19 (benchmarks/results/simulation_mimalloc_seed19.md).  An allocator is chosen before a process starts, so an
-entry point calls `use_mimalloc()` first and the process starts again with it preloaded (`os.execv`: the same
-pid, arguments and open files).  The children it starts get the environment as it was.
+faster on fresh seed 19 (benchmarks/results/simulation_mimalloc_seed19.md).  An allocator is chosen before a
+process starts, so an entry point calls `use_mimalloc()` before its heavy imports (cli.py: after parsing, and only
+for a command that simulates) and the process starts again with it preloaded (`os.execv`: the same pid,
+arguments and open files).  The children it starts get the environment as it was.
 
     VISUAL_TAMP_ALLOCATOR=system   keeps glibc's malloc (for comparisons, or where mimalloc misbehaves)
 """

@@ -14,10 +14,14 @@ PROBE = ("import os, sys; from core.allocator import use_mimalloc; use_mimalloc(
          "'mapped': 'libmimalloc' in open('/proc/self/maps').read(), 'preload': os.environ.get('LD_PRELOAD')}))")
 
 
+def _environment(**env) -> dict:
+    """This environment without a preload or an allocator choice of its own, plus `env`."""
+    return {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", CHOICE_ENV)} | env
+
+
 def _probe(*args, **env) -> dict:
-    environ = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", CHOICE_ENV)} | env
     done = subprocess.run([sys.executable, "-X", "utf8", "-c", PROBE, *args], capture_output=True, text=True,
-                          cwd=ROOT, env=environ, check=True)
+                          cwd=ROOT, env=_environment(**env), check=True)
     return json.loads(done.stdout)
 
 
@@ -43,9 +47,8 @@ def test_the_system_allocator_on_request():
 
 
 def _cli(*args, **env) -> subprocess.CompletedProcess:
-    environ = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", CHOICE_ENV)} | {"MIMALLOC_VERBOSE": "1"}
     return subprocess.run([sys.executable, "cli.py", *args], capture_output=True, text=True, cwd=ROOT,
-                          env=environ | env)
+                          env=_environment(MIMALLOC_VERBOSE="1", **env))
 
 
 def test_cli_restarts_on_mimalloc_only_for_a_command_that_simulates():
