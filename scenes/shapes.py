@@ -66,6 +66,15 @@ def bowl_hull_mesh(rim_radius: float, height: float) -> Path:
     return _revolved_obj("bowl_hull", [(0.0, FOOT_LIFT_M), (lifted, FOOT_LIFT_M), (rim_radius, height), (0.0, height)])
 
 
+POT_LID_OVERHANG_M = 0.004     # a pot's lid stands out this far beyond its side
+
+
+def widest_radius(spec: ObjectSpec) -> float:
+    """How far a round object reaches from its axis, where a hand beside it could touch it (a pot's lid
+    overhangs its side; a mug's handle points away from a hand that comes from the front)."""
+    return spec.size[0] + (POT_LID_OVERHANG_M if spec.kind == "pot" else 0.0)
+
+
 @dataclass
 class Part:
     shape: object               # a pydrake.geometry Shape
@@ -126,7 +135,7 @@ def shape_parts(spec: ObjectSpec, analytic_feet: bool = False) -> list[Part]:
         r, h = s
         dark = (0.1, 0.1, 0.1, 1.0)
         return [*standing(r, h, c),
-                Part(Cylinder(r + 0.004, 0.006), at(h + 0.003), dark),
+                Part(Cylinder(r + POT_LID_OVERHANG_M, 0.006), at(h + 0.003), dark),
                 Part(Cylinder(0.008, 0.012), at(h + 0.012), dark)]
     if spec.kind == "bowl":
         return [Part(Mesh(str(bowl_mesh(*s))), at(0.0), c, collision=False),

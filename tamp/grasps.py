@@ -3,8 +3,11 @@
 Boxes are taken from above, fingers across two faces, with four hand yaws to
 choose from (the lowering keeps the first whose whole descent is free).  The
 shelf task's objects are taken from the side with the hand nearly level
-(pitched down 20 deg: a level hand this low puts the wrist in the table):
-the only way into a shelf with a board 21 cm above.  The same grasp serves
+(pitched down 8 deg: a level hand this low puts the wrist in the table):
+the only way into a shelf with a board 21 cm above.  The pads reach past a
+round object's widest line: pads that meet it only on the near side squeeze
+it outwards, and in the simulation it crept 4-5 mm towards the fingertips
+while carried (pitched down 20 deg, with the palm 15 mm off it).  The same grasp serves
 the table slots (entered from above there), so an object never needs
 regrasping between table and shelf.
 """
@@ -15,15 +18,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.layout import ObjectSpec, get_layout
+from scenes.shapes import widest_radius
 
 TOP_APPROACH_M = 0.10       # pregrasp/preplace height above a top-down grasp
 FRONT_APPROACH_M = 0.13     # how far in front of a shelf grasp the hand waits (hand fully outside)
 SUPPORT_CLEAR_M = 0.015     # the last/first cm near a support are checked for the arm alone
 RELEASE_HEIGHT_M = 0.003    # an object is let go this far above its support
 FRONT_GRIP_HEIGHT_M = 0.045 # pad centre above the object's base (the hand is 6.3 cm thick)
-PALM_GAP_M = 0.015          # front grasps: room between the palm's centre and the object (its tilt takes ~1 cm)
+PALM_GAP_M = 0.0086         # front grasps: room between the palm's centre and the object (its tilt takes 4.4 mm)
 TCP_TO_PALM_M = 0.037       # pad centre to the palm's face (panda_hand collision mesh)
-FRONT_TILT_RAD = np.deg2rad(20)   # fingers pitched down: a level hand this low puts the wrist in the table
+FRONT_TILT_RAD = np.deg2rad(8)    # fingers pitched down: a level hand this low puts the wrist in the table
 
 
 @dataclass(frozen=True)
@@ -78,12 +82,13 @@ def front_grasps(spec: ObjectSpec) -> list[Grasp]:
     """Hand horizontal along +x (into the shelf), closing along y; pads at FRONT_GRIP_HEIGHT_M.
 
     The pads stop short of the object's centre where needed so that the palm
-    stays PALM_GAP_M off the object's near side.
+    stays PALM_GAP_M off the object's near side (a pot's lid, which overhangs it,
+    included: measured from the side, the palm came within the padding of the
+    lid); the pads, 9.5 mm past their centre, still reach the widest line.
     """
     from pydrake.math import RigidTransform
     tilt = FRONT_TILT_RAD
-    # size[0]: the radius (rim for the bowl)
-    depth = min(0.0, TCP_TO_PALM_M * np.cos(tilt) - spec.size[0] - PALM_GAP_M)
+    depth = min(0.0, TCP_TO_PALM_M * np.cos(tilt) - widest_radius(spec) - PALM_GAP_M)
     out = []
     for name, y_axis in (("front", [0, 1, 0]), ("front_flipped", [0, -1, 0])):
         R = _R_from([np.cos(tilt), 0, -np.sin(tilt)], y_axis)

@@ -105,7 +105,8 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
     p_a, p_b = X_a.translation(), X_b.translation()
     # One edge, else two through the line's midpoint: a chord's distance from the line shrinks ~4x when halved, so
     # most moves one edge cannot follow are followed by two (a shelf slot's 13 cm set-down and retreat otherwise
-    # took 9 IK steps and their checks).
+    # took 9 IK steps and their checks), and so are most whose one edge passes an object too near (the shelf
+    # task's approaches, pads reaching past the object's axis).
     for pieces, seed in [(1, seed) for seed in near] + [(1, None), (2, None)]:
         poses = [X_a, *[RigidTransform(X_b.rotation(), (p_a * (pieces - k) + p_b * k) / pieces)
                         for k in range(1, pieces)], X_b]

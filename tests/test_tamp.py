@@ -103,24 +103,32 @@ def test_an_action_without_the_way_home_ends_at_its_retreat_and_is_shorter():
     assert np.allclose(on.trajectory.q[-1], on.segments[-1][2][-1]) and on.duration_s < home.duration_s
 
 
-def test_a_straight_move_one_edge_cannot_follow_takes_two_through_the_midpoint_on_the_line():
-    """Into a shelf slot one joint-space edge strays over 1 cm from the pad centre's line, which IK every 1.5 cm
-    (9 solves) would follow; two edges through the line's midpoint follow it too, and each is checked."""
+def test_a_straight_move_one_edge_cannot_take_goes_through_the_midpoint_on_the_line():
+    """Into a shelf slot one joint-space edge can stray over 1 cm from the pad centre's line or pass too near
+    the object, where IK every 1.5 cm (9 solves) would do; two edges through the line's midpoint follow the line,
+    each checked, and are taken only where the one edge between their ends fails."""
     import tamp.lower as lower
     from tamp.execute import planning_scene
     scene = planning_scene("shelf_arrangement")
-    motion = lower.lower_action(scene, poses_for_state("shelf_arrangement", "11110000"), Action(1, 7), scene.home)
+    poses = poses_for_state("shelf_arrangement", "11110000")
+    motion = lower.lower_action(scene, poses, Action(1, 7), scene.home)
     assert motion.ok, motion.reason
-    paths = {name: path for name, method, path, _ in motion.segments if method == "straight"}
-    halved = [name for name, path in paths.items() if len(path) == 3]
-    assert halved, {name: len(path) for name, path in paths.items()}
+    paths = {name: (path, model) for name, method, path, model in motion.segments if method == "straight"}
+    halved = [name for name, (path, _) in paths.items() if len(path) == 3]
+    assert halved, {name: len(path) for name, (path, _) in paths.items()}
+    one_edge_fails = []
     for name in halved:
-        path = paths[name]
+        path, model = paths[name]
         ends = scene.tcp_pose(path[0]), scene.tcp_pose(path[-1])
         middle = (ends[0].translation() + ends[1].translation()) / 2
         assert np.linalg.norm(scene.tcp_pose(path[1]).translation() - middle) < 2e-3, name
-        assert not lower._follows_line(scene, [path[0], path[-1]], *ends), name     # one edge would stray
         assert lower._follows_line(scene, path, *ends), name
+        if model == "all":      # every object where it stands (the approach): the lowering's own collision model
+            scene.set_objects(poses)
+            assert scene.path_free_dense(path), name
+            one_edge_fails.append(not lower._follows_line(scene, [path[0], path[-1]], *ends)
+                                  or not scene.path_free_dense([path[0], path[-1]]))
+    assert any(one_edge_fails), halved
 
 
 def test_fault_fingers_that_do_not_close_is_caught_by_the_verdict():
@@ -424,6 +432,34 @@ def test_the_simulated_fingers_squeeze_every_object_with_the_exported_grasp_forc
         for grasp in grasps_for(task, index):
             squeeze_at_contact = kp * (closing_width_m(spec, grasp) / 2 - FINGER_CLOSED)
             assert squeeze_at_contact >= GRASP_FORCE_N, (spec.kind, grasp.name, squeeze_at_contact)
+
+
+def test_the_pads_of_a_side_grasp_reach_past_a_round_objects_axis():
+    """Pads that meet a round object only on the hand's side of its axis squeeze it out towards the
+    fingertips (in the simulation it crept 4-5 mm along them while carried): every shelf grasp's pads must
+    span the axis, measured on the simulated pads themselves."""
+    from pydrake.geometry import Box
+    from scenes.layout import get_layout
+    from scenes.world import build_world
+    from tamp.grasps import grasps_for
+    from tamp.scene import TCP_IN_HAND
+    world = build_world("shelf_arrangement", robot="simulated", light_rig_count=0, clutter=False,
+                        distractors=False, friction=1.0)
+    plant, inspector = world.plant, world.scene_graph.model_inspector()
+    context = plant.CreateDefaultContext()
+    hand = plant.GetBodyByName("panda_hand", world.panda).body_frame()
+    finger = plant.GetBodyByName("panda_leftfinger", world.panda)
+    pad = next(g for g in plant.GetCollisionGeometriesForBody(finger)
+               if inspector.GetProximityProperties(g).HasProperty("hydroelastic", "hydroelastic_modulus"))
+    shape, X_FG = inspector.GetShape(pad), inspector.GetPoseInFrame(pad)
+    assert isinstance(shape, Box)
+    X_HG = plant.CalcRelativeTransform(context, hand, finger.body_frame()) @ X_FG
+    half = shape.height() / 2
+    span_T = [np.array([0.0, 0.0, X_HG.translation()[2] + dz - TCP_IN_HAND[2]]) for dz in (-half, half)]
+    for index, spec in enumerate(get_layout("shelf_arrangement").objects):
+        for grasp in grasps_for("shelf_arrangement", index):
+            near, far = (grasp.X_OT @ p for p in span_T)    # in the object frame: x along the approach
+            assert near[0] < 0.0 < far[0], (spec.name, grasp.name, near[0], far[0])
 
 
 @pytest.mark.parametrize("task", list(CASES))
