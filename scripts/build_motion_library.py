@@ -2,7 +2,9 @@
 
 Lowers every legal directed transition of the task from its nominal poses (objects in cell order), and
 `--shuffled N` more with the objects in random cells, with no library, and keeps what each successful lowering
-settled on: the grasp and place configurations, and the interior waypoints of the paths RRT-Connect found.
+settled on: the grasp and place configurations (of up to four IK answers, the one whose free moves are
+direct edges most often: `lower_action(choose=True)`), the middle of each straight move that took two edges,
+and the interior waypoints of the paths RRT-Connect found.
 
     .venv/bin/python scripts/build_motion_library.py [--tasks box_manipulation,...] [--robots panda,fr3]
         [--shuffled 0] [--seed 0]
@@ -25,6 +27,11 @@ from tamp.lower import PICK_SIDE, lower_action         # noqa: E402
 from tamp.scene import PlanningScene, poses_for_state  # noqa: E402
 
 
+# each straight move and the waypoint lowering chains it out to (tamp.lower._try_grasp)
+STRAIGHT_ENDS = {"approach": "pregrasp", "lift_off": "clear", "lift": "lift", "retreat": "retreat",
+                 "set_down": "place_high", "lower": "preplace"}
+
+
 def record(library: MotionLibrary, motion, action, state: str) -> None:
     """What one successful lowering settled on, under the keys lowering looks up."""
     obj, grasp = motion.object_index, motion.grasp
@@ -35,6 +42,11 @@ def record(library: MotionLibrary, motion, action, state: str) -> None:
             "place": paths["set_down"][-1], "retreat": paths["retreat"][-1]}
     for waypoint, q in ends.items():
         library.record_seed((obj, action.pick if waypoint in PICK_SIDE else action.place, grasp, waypoint, state), q)
+    # the middle of a straight move that took two edges, keyed like the waypoint lowering chains it out to
+    for name, far in STRAIGHT_ENDS.items():
+        if len(paths[name]) == 3:
+            side = action.pick if far in PICK_SIDE else action.place
+            library.record_seed((obj, side, grasp, f"{name}:middle", state), paths[name][1])
     for name, method, path, _ in motion.segments:
         if method == "rrt_connect":
             library.record_path((obj, action.pick, action.place, grasp, name), state, path)
@@ -51,7 +63,7 @@ def build(task: str, robot_name: str, shuffled: int, seed: int) -> tuple[MotionL
         cases.append((state, action, rng.permutation(state.count("1"))))
     library, failed = MotionLibrary(), 0
     for state, action, order in tqdm(cases, desc=f"{task} {robot_name}", unit="transition", file=sys.stderr):
-        motion = lower_action(scene, poses_for_state(task, state, order), action, scene.home)
+        motion = lower_action(scene, poses_for_state(task, state, order), action, scene.home, choose=True)
         if motion.ok:
             record(library, motion, action, state)
         else:

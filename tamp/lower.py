@@ -73,6 +73,7 @@ PICK_SIDE = ("grasp", "pregrasp", "clear", "lift")       # waypoints keyed by th
 CARTESIAN_STEP_M = 0.015     # straight moves that a single joint-space edge cannot follow
 MAX_STEP_JUMP_RAD = 0.3
 MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the start of its straight moves
+CHOICE_MARGIN_M = 0.003     # the library's choice of configurations allows for objects this far off their cells
 
 
 def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
@@ -93,12 +94,13 @@ def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> 
     return bool(np.all(np.linalg.norm(p - (p_a + s[:, None] * d), axis=1) <= tol_m))
 
 
-def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
+def _straight(scene: PlanningScene, q_a, X_a, X_b, near=(), middle=()):
     """A path from q_a (TCP at X_a) to the TCP at X_b along the Cartesian line, or None.
 
     One IK and one joint-space edge when that edge is free and keeps the TCP on the line, the IK seeded first by
     `near` (the library's answer for X_b, a few mm away: a third of the time of an IK seeded a move away), then by
     q_a; else two through the line's midpoint; otherwise IK at every CARTESIAN_STEP_M, each seeded by the previous.
+    Where the library kept a `middle` (the move took two edges there), two edges seeded by it come first.
     """
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
@@ -107,11 +109,14 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
     # most moves one edge cannot follow are followed by two (a shelf slot's 13 cm set-down and retreat otherwise
     # took 9 IK steps and their checks), and so are most whose one edge passes an object too near (the shelf
     # task's approaches, pads reaching past the object's axis).
-    for pieces, seed in [(1, seed) for seed in near] + [(1, None), (2, None)]:
+    # each attempt: one IK seed per piece (None: the previous piece's end)
+    attempts = ([[m, near[0] if near else None] for m in middle] + [[seed] for seed in near] + [[None], [None, None]])
+    for seeds in attempts:
+        pieces = len(seeds)
         poses = [X_a, *[RigidTransform(X_b.rotation(), (p_a * (pieces - k) + p_b * k) / pieces)
                         for k in range(1, pieces)], X_b]
         path = [q_a]
-        for X_k in poses[1:]:
+        for X_k, seed in zip(poses[1:], seeds):
             q_k = solve_ik(scene, X_k, [path[-1] if seed is None else seed], random_restarts=0, quick_first=True)
             if q_k is None:
                 break
@@ -134,11 +139,12 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b, near=()):
 
 def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start,
                at_pick: Approach, at_place: Approach, home: bool = True, cells: tuple[int, int] = (-1, -1),
-               state: str = ""):
+               state: str = "", choose: bool = False):
     """The segments (name, method, path, collision model) for one grasp candidate, or (None, reason).
 
     `cells` (pick, place) and `state` look up what the scene's library found before: first IK seeds, paths
-    before RRT."""
+    before RRT.  `choose` (building the library): of up to MAX_ANCHORS grasp and place configurations, the one
+    whose free moves are direct edges most often (`_direct_free_moves`), not the first."""
     from pydrake.math import RigidTransform
     others = [p for p in poses if p.index != target.index]
     u_pick, d_pick = np.asarray(at_pick.direction_W), at_pick.distance_m
@@ -184,34 +190,50 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     def chain(seg, a, b, model):
         """Straight from the known waypoint a to b; stores the path in execution order."""
         scene.set_objects(*models[model])
-        near = library.seed(target.index, pick if b in PICK_SIDE else drop, grasp.name, b, state)
-        path = _straight(scene, q[a], X[a], X[b], near)
+        side = pick if b in PICK_SIDE else drop
+        path = _straight(scene, q[a], X[a], X[b], library.seed(target.index, side, grasp.name, b, state),
+                         library.seed(target.index, side, grasp.name, f"{seg}:middle", state))
         if path is None:
             return False
         q[b] = path[-1]
         paths[seg] = path
         return True
 
-    def settle(name, model, extra_seeds, near, chains, moves):
-        """The first IK solution of `name` from which every straight move in `chains` is free; "" or why not."""
+    def settle(name, model, extra_seeds, near, chains, moves, free_moves):
+        """The first IK solution of `name` from which every straight move in `chains` is free ("" or why not);
+        with `choose`, of those, the one whose `free_moves` (a, b, model) are direct edges most often, then
+        the shortest."""
+        settled = []
         for q[name] in anchors(name, model, extra_seeds, near):
             if all(chain(*c) for c in chains):
-                return ""
+                if not choose:
+                    return ""
+                settled.append((_direct_free_moves(scene, [(q_of(a), q_of(b), models[m]) for a, b, m in free_moves]),
+                                len(settled), dict(q), dict(paths)))
+        if settled:
+            _, _, q_best, paths_best = min(settled, key=lambda s: s[:2])
+            q.update(q_best)
+            paths.update(paths_best)
+            return ""
         if name in q:
             return f"no {name} configuration with a free straight {moves} ({grasp.name} grasp)"
         return f"no collision-free IK solution for the {name} pose ({grasp.name} grasp)"
+
+    def q_of(waypoint):
+        return q_start if waypoint == "start" else scene.home if waypoint == "home" else q[waypoint]
 
     # Phase 1: the contact-side waypoints from IK, the straight moves chained out from them
     # (the approach, set-down and lowering are chained backwards and then reversed).
     library, (pick, drop) = scene.library, cells
     why = settle("grasp", "all", (), library.seed(target.index, pick, grasp.name, "grasp", state),
                  [("approach", "grasp", "pregrasp", "all"), ("lift_off", "grasp", "clear", "others"),
-                  ("lift", "clear", "lift", "held")], "approach and lift")
+                  ("lift", "clear", "lift", "held")], "approach and lift", [("start", "pregrasp", "all")])
     if why:
         return None, why
     why = settle("place", "placed", [q["lift"]], library.seed(target.index, drop, grasp.name, "place", state),
                  [("retreat", "place", "retreat", "placed"), ("set_down", "place", "place_high", "others"),
-                  ("lower", "place_high", "preplace", "held")], "placing move and retreat")
+                  ("lower", "place_high", "preplace", "held")], "placing move and retreat",
+                 [("lift", "preplace", "held")] + ([("retreat", "home", "placed")] if home else []))
     if why:
         return None, why
     for seg in ("approach", "set_down", "lower"):
@@ -254,6 +276,25 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     return (segments, curves), ""
 
 
+def _direct_free_moves(scene: PlanningScene, moves) -> tuple[int, float]:
+    """(how many of `moves` (qa, qb, set_objects' arguments) are not one free edge at the paddings a free move
+    tries first plus CHOICE_MARGIN_M, their joint-space length): the library's choice of configurations, so that
+    lowering later finds its free moves at once and short (with the hand pitched 8 deg, the first IK answer for
+    a table slot's grasp swung the wrist through the table on the way from home), also with the objects a few
+    mm off their cells (a transfer free only at the nominal poses sent 4 of 640 noisy shelf lowerings to
+    RRT-Connect, 0.23-0.46 s each)."""
+    blocked, length = 0, 0.0
+    scene.set_paddings(*(padding_m + CHOICE_MARGIN_M for padding_m in free_move_paddings("to_home")[0][0]))
+    try:
+        for qa, qb, objects in moves:
+            scene.set_objects(*objects)
+            blocked += not scene.path_free_dense([qa, qb])
+            length += float(np.linalg.norm(np.asarray(qb) - np.asarray(qa)))
+    finally:
+        scene.set_paddings()
+    return blocked, length
+
+
 def free_move_paddings(move: str) -> list[tuple[tuple[float, float, float], bool]]:
     """The (arm, hand, fingers) paddings a free move is tried with, in order, the first that gives a path, and
     whether RRT-Connect may search at them (else only the direct edge and stored paths): ends in collision fail
@@ -281,7 +322,7 @@ def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:
 
 
 def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,
-                 home: bool = True) -> ActionMotion:
+                 home: bool = True, choose: bool = False) -> ActionMotion:
     """Grasp, IK, motion and timing for `action` with the objects at `poses` (their true poses).
 
     `home=False` ends the trajectory at the retreat pose (the next action starts there)."""
@@ -302,7 +343,7 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
     for n, grasp in enumerate(candidates, 1):
         found, reason = _try_grasp(scene, poses, target, grasp, place, q_start,
                                    approach_for(task, action.pick), approach_for(task, action.place), home,
-                                   (action.pick, action.place), state)
+                                   (action.pick, action.place), state, choose)
         if found is None:
             reasons.append(reason)
             continue

@@ -139,3 +139,18 @@ def test_a_straight_move_seeds_its_far_end_with_the_stored_configuration_and_sti
     path = lower._straight(scene, grasp_q, X_grasp, X_pregrasp, near=[scene.home])
     assert path is not None and lower._follows_line(scene, path, X_grasp, X_pregrasp)
     assert np.max(np.abs(path[-1] - approach[0])) < 0.05
+
+
+def test_the_library_keeps_the_grasp_configuration_whose_way_from_home_is_one_free_edge():
+    """The first IK answer for the bowl's grasp in table slot 0 (hand pitched 8 deg) swings the wrist through the
+    table on the way from home, so lowering needs a detour there every time; building the library chooses, of
+    up to four answers, one whose free moves are direct edges."""
+    from scenes.rules import Action
+    scene = PlanningScene("shelf_arrangement", use_library=False)
+    poses = poses_for_state("shelf_arrangement", "11110000")
+    methods = {}
+    for choose in (False, True):
+        motion = lower_action(scene, poses, Action(0, 4), scene.home, choose=choose)
+        assert motion.ok, motion.reason
+        methods[choose] = {name: method for name, method, _, _ in motion.segments}["to_pregrasp"]
+    assert methods == {False: "rrt_connect", True: "direct"}, methods
