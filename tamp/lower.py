@@ -325,7 +325,8 @@ def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, 
                  home: bool = True, choose: bool = False) -> ActionMotion:
     """Grasp, IK, motion and timing for `action` with the objects at `poses` (their true poses).
 
-    `home=False` ends the trajectory at the retreat pose (the next action starts there)."""
+    `home=False` ends the trajectory at the retreat pose (the next action starts there); `choose=True` (building
+    the motion library) spends more IK on configurations whose free moves are direct edges (`_try_grasp`)."""
     t0 = time.perf_counter()
     task = scene.task
     target = object_in_cell(task, poses, action.pick)
