@@ -23,13 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from scenes.robots import ROBOTS, get_robot            # noqa: E402
 from scenes.rules import TASKS, get_task               # noqa: E402
 from tamp.experience import MotionLibrary, fingerprint, library_path, save_library   # noqa: E402
-from tamp.lower import PICK_SIDE, lower_action         # noqa: E402
+from tamp.lower import PICK_SIDE, STRAIGHT_MOVES, lower_action, middle_waypoint   # noqa: E402
 from tamp.scene import PlanningScene, poses_for_state  # noqa: E402
-
-
-# each straight move and the waypoint lowering chains it out to (tamp.lower._try_grasp)
-STRAIGHT_ENDS = {"approach": "pregrasp", "lift_off": "clear", "lift": "lift", "retreat": "retreat",
-                 "set_down": "place_high", "lower": "preplace"}
 
 
 def record(library: MotionLibrary, motion, action, state: str) -> None:
@@ -43,10 +38,10 @@ def record(library: MotionLibrary, motion, action, state: str) -> None:
     for waypoint, q in ends.items():
         library.record_seed((obj, action.pick if waypoint in PICK_SIDE else action.place, grasp, waypoint, state), q)
     # the middle of a straight move that took two edges, keyed like the waypoint lowering chains it out to
-    for name, far in STRAIGHT_ENDS.items():
+    for name, (_, far, _) in STRAIGHT_MOVES.items():
         if len(paths[name]) == 3:
             side = action.pick if far in PICK_SIDE else action.place
-            library.record_seed((obj, side, grasp, f"{name}:middle", state), paths[name][1])
+            library.record_seed((obj, side, grasp, middle_waypoint(name), state), paths[name][1])
     for name, method, path, _ in motion.segments:
         if method == "rrt_connect":
             library.record_path((obj, action.pick, action.place, grasp, name), state, path)

@@ -70,10 +70,20 @@ def _shifted(X, dxyz):
 
 
 PICK_SIDE = ("grasp", "pregrasp", "clear", "lift")       # waypoints keyed by the pick cell (the rest: the place's)
+# Each straight move: the waypoint it is chained from, the one it is chained out to, and its collision model;
+# the pick side's chained from the grasp, the place side's from the place, in this order.
+STRAIGHT_MOVES = {"approach": ("grasp", "pregrasp", "all"), "lift_off": ("grasp", "clear", "others"),
+                  "lift": ("clear", "lift", "held"), "retreat": ("place", "retreat", "placed"),
+                  "set_down": ("place", "place_high", "others"), "lower": ("place_high", "preplace", "held")}
 CARTESIAN_STEP_M = 0.015     # straight moves that a single joint-space edge cannot follow
 MAX_STEP_JUMP_RAD = 0.3
 MAX_ANCHORS = 4             # IK solutions of a grasp/place pose tried as the start of its straight moves
 CHOICE_MARGIN_M = 0.003     # the library's choice of configurations allows for objects this far off their cells
+
+
+def middle_waypoint(move: str) -> str:
+    """The library's key for the middle of a straight move that took two edges."""
+    return f"{move}:middle"
 
 
 def solve_ik_seeds(seeds, scene: PlanningScene, n_random: int = 16):
@@ -192,7 +202,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         scene.set_objects(*models[model])
         side = pick if b in PICK_SIDE else drop
         path = _straight(scene, q[a], X[a], X[b], library.seed(target.index, side, grasp.name, b, state),
-                         library.seed(target.index, side, grasp.name, f"{seg}:middle", state))
+                         library.seed(target.index, side, grasp.name, middle_waypoint(seg), state))
         if path is None:
             return False
         q[b] = path[-1]
@@ -226,13 +236,12 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     # (the approach, set-down and lowering are chained backwards and then reversed).
     library, (pick, drop) = scene.library, cells
     why = settle("grasp", "all", (), library.seed(target.index, pick, grasp.name, "grasp", state),
-                 [("approach", "grasp", "pregrasp", "all"), ("lift_off", "grasp", "clear", "others"),
-                  ("lift", "clear", "lift", "held")], "approach and lift", [("start", "pregrasp", "all")])
+                 [(seg, *STRAIGHT_MOVES[seg]) for seg in ("approach", "lift_off", "lift")], "approach and lift",
+                 [("start", "pregrasp", "all")])
     if why:
         return None, why
     why = settle("place", "placed", [q["lift"]], library.seed(target.index, drop, grasp.name, "place", state),
-                 [("retreat", "place", "retreat", "placed"), ("set_down", "place", "place_high", "others"),
-                  ("lower", "place_high", "preplace", "held")], "placing move and retreat",
+                 [(seg, *STRAIGHT_MOVES[seg]) for seg in ("retreat", "set_down", "lower")], "placing move and retreat",
                  [("lift", "preplace", "held")] + ([("retreat", "home", "placed")] if home else []))
     if why:
         return None, why
