@@ -8,6 +8,7 @@ and the straight joint-space segment between them stays near the Cartesian line.
 """
 from __future__ import annotations
 
+import weakref
 from functools import lru_cache
 
 import numpy as np
@@ -61,29 +62,78 @@ def random_seeds(lower: tuple, upper: tuple, n: int, rng_seed: int) -> tuple:
     return seeds
 
 
-def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = False) -> np.ndarray | None:
+class _Program:
+    """One scene's IK program without the distance constraint, built once and re-aimed each solve: building it
+    (InverseKinematics, its constraints and cost through pybind) took ~0.2 ms of a ~0.5 ms quick solve."""
+
+    def __init__(self, scene: PlanningScene):
+        self.ik = _build(scene, None)
+        self.prog = self.ik.prog()
+        self.q = self.ik.q()
+        self.position, self.orientation, self.cost = self.ik.position, None, self.ik.cost
+
+    def aim(self, scene: PlanningScene, X_WT, seed) -> None:
+        from pydrake.math import RotationMatrix
+        p = X_WT.translation()
+        self.position.evaluator().set_bounds(p - POSITION_TOL_M, p + POSITION_TOL_M)
+        if self.orientation is not None:
+            self.prog.RemoveConstraint(self.orientation)
+        self.orientation = self.ik.AddOrientationConstraint(scene.arm_hand.body_frame(), RotationMatrix(),
+                                                            scene.arm_plant.world_frame(), X_WT.rotation(),
+                                                            ORIENTATION_TOL_RAD)
+        # AddQuadraticErrorCost(I, seed)'s coefficients: 1/2 x'(2I)x - 2 seed'x + seed'seed
+        self.cost.evaluator().UpdateCoefficients(2.0 * np.eye(len(seed)), -2.0 * seed, float(seed @ seed))
+        self.prog.SetInitialGuess(self.q, seed)
+
+
+_programs: "weakref.WeakKeyDictionary[PlanningScene, _Program]" = weakref.WeakKeyDictionary()
+
+
+def _build(scene: PlanningScene, distance_context, X_WT=None, seed=None):
+    """The IK program: the TCP's position within POSITION_TOL_M and its orientation within ORIENTATION_TOL_RAD of
+    X_WT (unset without it), the robot's range, a minimum distance with `distance_context`, and a quadratic cost
+    towards `seed` (zeros without it); the bindings `position` and `cost` hang on the returned object."""
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
-    from pydrake.solvers import NloptSolver, Solve, SolverOptions
     plant, hand = scene.arm_plant, scene.arm_hand
     ik = InverseKinematics(plant, scene.arm_context, with_joint_limits=False)
     ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
-    p = X_WT.translation()
-    tol = np.full(3, POSITION_TOL_M)
-    ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(), p - tol, p + tol)
+    p = np.zeros(3) if X_WT is None else X_WT.translation()
+    ik.position = ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(),
+                                           p - POSITION_TOL_M, p + POSITION_TOL_M)
     # The TCP frame is the hand frame shifted along its z: same orientation.
-    ik.AddOrientationConstraint(hand.body_frame(), RotationMatrix(), plant.world_frame(), X_WT.rotation(),
-                                ORIENTATION_TOL_RAD)
+    if X_WT is not None:
+        ik.AddOrientationConstraint(hand.body_frame(), RotationMatrix(), plant.world_frame(), X_WT.rotation(),
+                                    ORIENTATION_TOL_RAD)
     if distance_context is not None:
         ik.prog().AddConstraint(MinimumDistanceLowerBoundConstraint(scene.checker, IK_DISTANCE_M, distance_context),
                                 scene.full_variables(ik.prog(), ik.q()))
-    seed = np.asarray(seed, float)
-    ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
+    seed = np.zeros(plant.num_positions()) if seed is None else seed
+    ik.cost = ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
     ik.prog().SetInitialGuess(ik.q(), seed)
-    if quick:
-        options = SolverOptions()
-        options.SetOption(NloptSolver.id(), "algorithm", "LD_SLSQP")
-        result = NloptSolver().Solve(ik.prog(), seed, options)
+    return ik
+
+
+@lru_cache(maxsize=1)
+def _solvers():
+    """SLSQP (NLopt) with its options, and the solver Drake's Solve picks for these programs (SNOPT), made once."""
+    from pydrake.solvers import NloptSolver, SnoptSolver, SolverOptions
+    options = SolverOptions()
+    options.SetOption(NloptSolver.id(), "algorithm", "LD_SLSQP")
+    return NloptSolver(), options, SnoptSolver()
+
+
+def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = False) -> np.ndarray | None:
+    seed = np.asarray(seed, float)
+    if distance_context is None:
+        program = _programs.get(scene)
+        if program is None:
+            program = _programs[scene] = _Program(scene)
+        program.aim(scene, X_WT, seed)
+        prog, q = program.prog, program.q
     else:
-        result = Solve(ik.prog())
-    return result.GetSolution(ik.q()) if result.is_success() else None
+        ik = _build(scene, distance_context, X_WT, seed)
+        prog, q = ik.prog(), ik.q()
+    slsqp, options, snopt = _solvers()
+    result = slsqp.Solve(prog, seed, options) if quick else snopt.Solve(prog, None, None)
+    return result.GetSolution(q) if result.is_success() else None

@@ -105,12 +105,16 @@ def _follows_line(scene: PlanningScene, path, X_a, X_b, tol_m: float = 0.01) -> 
 
 
 def _straight(scene: PlanningScene, q_a, X_a, X_b, near=(), middle=()):
-    """A path from q_a (TCP at X_a) to the TCP at X_b along the Cartesian line, or None.
+    """A path from q_a (TCP at X_a) to the TCP at X_b along the Cartesian line, and the timing curves the arm
+    runs along it, checked densely with the scene's current objects; (None, None) when there is none.
 
     One IK and one joint-space edge when that edge is free and keeps the TCP on the line, the IK seeded first by
     `near` (the library's answer for X_b, a few mm away: a third of the time of an IK seeded a move away), then by
     q_a; else two through the line's midpoint; otherwise IK at every CARTESIAN_STEP_M, each seeded by the previous.
     Where the library kept a `middle` (the move took two edges there), two edges seeded by it come first.
+    Each path is checked as run (`free_curves`): one edge, or the spline through two edges' corner and the edges
+    only where it touches; that check covers their IK answers too, so IK does not check them first (it did, ~0.1 ms
+    each) and an answer in collision fails its attempt (the steps' IK keeps its own check, and its retry).
     """
     from pydrake.math import RigidTransform
     q_a = np.asarray(q_a, float)
@@ -127,24 +131,27 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b, near=(), middle=()):
                         for k in range(1, pieces)], X_b]
         path = [q_a]
         for X_k, seed in zip(poses[1:], seeds):
-            q_k = solve_ik(scene, X_k, [path[-1] if seed is None else seed], random_restarts=0, quick_first=True)
+            q_k = solve_ik(scene, X_k, [path[-1] if seed is None else seed], collision=False, random_restarts=0,
+                           quick_first=True)
             if q_k is None:
                 break
             path.append(q_k)
         if len(path) == len(poses) and all(_follows_line(scene, path[k - 1:k + 1], poses[k - 1], poses[k])
-                                           for k in range(1, len(path))) and scene.path_free_dense(path):
-            return path
+                                           for k in range(1, len(path))):
+            curves = free_curves(scene, path_curves(path))
+            if curves is not None:
+                return path, curves
     n = max(2, int(np.ceil(np.linalg.norm(p_b - p_a) / CARTESIAN_STEP_M)))
     path = [q_a]
     for k in range(1, n + 1):
         X_k = RigidTransform(X_b.rotation(), p_a + (p_b - p_a) * k / n)
         q_k = solve_ik(scene, X_k, [path[-1]], random_restarts=0, quick_first=True)
         if q_k is None or np.max(np.abs(q_k - path[-1])) > MAX_STEP_JUMP_RAD:
-            return None
+            return None, None
         if not scene.path_free_dense([path[-1], q_k]):
-            return None
+            return None, None
         path.append(q_k)
-    return path
+    return path, free_curves(scene, path_curves(path), segments_checked=True)
 
 
 def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, place: ObjectPose, q_start,
@@ -180,6 +187,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
               "placed": (others + [place], None)}
     seeds = [q_start, scene.home, *EXTRA_SEEDS]
     q, paths = {}, {}
+    move_curves = {}        # each move's timing curves, checked as the arm will run them
     scene.set_objects(*models["all"])      # the free moves run last: a start in collision fails first, at once
     if not scene.free(q_start):
         return None, f"to_pregrasp: start configuration in collision ({grasp.name} grasp)"
@@ -201,12 +209,13 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         """Straight from the known waypoint a to b; stores the path in execution order."""
         scene.set_objects(*models[model])
         side = pick if b in PICK_SIDE else drop
-        path = _straight(scene, q[a], X[a], X[b], library.seed(target.index, side, grasp.name, b, state),
-                         library.seed(target.index, side, grasp.name, middle_waypoint(seg), state))
+        path, curves = _straight(scene, q[a], X[a], X[b], library.seed(target.index, side, grasp.name, b, state),
+                                 library.seed(target.index, side, grasp.name, middle_waypoint(seg), state))
         if path is None:
             return False
         q[b] = path[-1]
         paths[seg] = path
+        move_curves[seg] = curves
         return True
 
     def settle(name, model, extra_seeds, near, chains, moves, free_moves):
@@ -219,11 +228,12 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
                 if not choose:
                     return ""
                 settled.append((_direct_free_moves(scene, [(q_of(a), q_of(b), models[m]) for a, b, m in free_moves]),
-                                len(settled), dict(q), dict(paths)))
+                                len(settled), dict(q), dict(paths), dict(move_curves)))
         if settled:
-            _, _, q_best, paths_best = min(settled, key=lambda s: s[:2])
+            _, _, q_best, paths_best, curves_best = min(settled, key=lambda s: s[:2])
             q.update(q_best)
             paths.update(paths_best)
+            move_curves.update(curves_best)
             return ""
         if name in q:
             return f"no {name} configuration with a free straight {moves} ({grasp.name} grasp)"
@@ -247,11 +257,11 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         return None, why
     for seg in ("approach", "set_down", "lower"):
         paths[seg] = paths[seg][::-1]
+        move_curves[seg] = [Curve(curve.points[::-1]) for curve in reversed(move_curves[seg])]   # the same curves
     # Phase 2: free moves between them, in the order that changes the checker's objects least: phase 1 ends
     # holding the object, and the last move leaves every object standing.
     free_moves = [("transfer", "lift", "preplace", "held")] + ([("to_home", "retreat", None, "placed")] if home else [])
     free_moves.append(("to_pregrasp", None, "pregrasp", "all"))
-    move_curves = {}
     for seg, a, b, model in free_moves:
         scene.set_objects(*models[model])
         qa, qb = q_start if a is None else q[a], scene.home if b is None else q[b]
@@ -268,7 +278,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
         if result.path is None:
             return None, f"{seg}: {result.reason} ({grasp.name} grasp)"
         paths[seg] = (result.method, result.path)
-        move_curves[seg] = result.curves        # checked as the arm will run them
+        move_curves[seg] = result.curves
     order = [("to_pregrasp", "all"), ("approach", "all"), ("close", None), ("lift_off", "others"),
              ("lift", "held"), ("transfer", "held"), ("lower", "held"), ("set_down", "others"), ("open", None),
              ("retreat", "placed")] + ([("to_home", "placed")] if home else [])
@@ -280,9 +290,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
             segments.append((seg, paths[seg][0], paths[seg][1], model))
         else:
             segments.append((seg, "straight", paths[seg], model))
-    curves = {seg: move_curves.get(seg) or checked_curves(scene, path, models[model])
-              for seg, _, path, model in segments if path is not None}
-    return (segments, curves), ""
+    return (segments, move_curves), ""
 
 
 def _direct_free_moves(scene: PlanningScene, moves) -> tuple[int, float]:
@@ -318,16 +326,6 @@ def free_move_paddings(move: str) -> list[tuple[tuple[float, float, float], bool
     hands = (wide, narrow) if move == "transfer" else (narrow,)
     return [((wide, wide, wide), False)] + [((narrow, hand_m, fingers_m), True)
                                             for hand_m in hands for fingers_m in (hand_m, FINGER_PADDING_M)]
-
-
-def checked_curves(scene: PlanningScene, path, objects: tuple) -> list[Curve]:
-    """The timing curves of a path whose straight segments are checked already, each spline re-checked densely
-    with `objects` (set_objects' arguments, set only when a spline needs them)."""
-    curves = path_curves(path)
-    if all(curve.straight for curve in curves):
-        return curves
-    scene.set_objects(*objects)
-    return free_curves(scene, curves, segments_checked=True)
 
 
 def lower_action(scene: PlanningScene, poses: list[ObjectPose], action: Action, q_start,

@@ -14,6 +14,7 @@ The gripper moves while the arm holds still.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -194,18 +195,19 @@ def curve_rate_limits(curve: Curve, robot: Robot, limits: MoveLimits = MoveLimit
     """
     shares = np.broadcast_to(np.asarray(limits.share, float), (3,))
     v, a, j = (f * robot.limits(kind) for f, kind in zip(shares, "vaj"))
-    s = curve.samples()
     if curve.straight:          # dq/ds is the segment's direction all along
         d1 = np.maximum(np.abs(curve.direction), 1e-9)
         s_dot, s_ddot, s_dddot = float(np.min(v / d1)), float(np.min(a / d1)), float(np.min(j / d1))
     else:
-        d1, d2, d3 = (np.maximum(np.max(np.abs(d), axis=0), 1e-9) for d in curve.derivatives(s, (1, 2, 3)))
+        d1, d2, d3 = (np.maximum(np.max(np.abs(d), axis=0), 1e-9)
+                      for d in curve.derivatives(curve.samples(), (1, 2, 3)))
         s_dot = float(np.min(v / d1))
         s_dot = min(s_dot, float(np.min(np.sqrt(a / 2 / d2))), float(np.min(np.cbrt(j / 3 / d3))))
         s_ddot = min(float(np.min(a / 2 / d1)), float(np.min(j / 9 / (d2 * s_dot))))
         s_dddot = float(np.min(j / 3 / d1))
     if limits.tcp_of is not None and (limits.tcp_speed_m_s or limits.tcp_accel_m_s2):
         # TCP speed |dp/ds| s', acceleration at most |dp/ds| s'' + |d2p/ds2| s'^2 (half the cap each)
+        s = curve.samples()
         p = np.asarray(limits.tcp_of(curve.at(s)), float)
         dp = _gradient(p, s)
         c1 = max(float(np.sqrt(np.max(np.sum(dp * dp, axis=1)))), 1e-9)
@@ -250,18 +252,31 @@ def profile_states(profile, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
             a0[k] + dt * j)
 
 
+_RUCKIG = threading.local()
+
+
+def _ruckig():
+    """This thread's one-DoF Ruckig, its input (from rest to rest, ending on a control cycle) and its output:
+    made once, not once a curve (~40 us of each curve's timing)."""
+    if not hasattr(_RUCKIG, "parts"):
+        from ruckig import DurationDiscretization, InputParameter, Result, Ruckig
+        from ruckig import Trajectory as RuckigTrajectory
+        inp = InputParameter(1)
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
+        inp.target_velocity, inp.target_acceleration = [0.0], [0.0]
+        inp.duration_discretization = DurationDiscretization.Discrete
+        _RUCKIG.parts = Ruckig(1, SAMPLE_DT), inp, RuckigTrajectory(1), (Result.Working, Result.Finished)
+    return _RUCKIG.parts
+
+
 def time_curve(curve: Curve, robot: Robot = PANDA, limits: MoveLimits = MoveLimits()):
     """(q, v, a) every SAMPLE_DT from rest at the curve's start to rest at its end (both ends included)."""
-    from ruckig import DurationDiscretization, InputParameter, Result, Ruckig
-    from ruckig import Trajectory as RuckigTrajectory
     s_dot, s_ddot, s_dddot = curve_rate_limits(curve, robot, limits)
-    otg, inp, profile = Ruckig(1, SAMPLE_DT), InputParameter(1), RuckigTrajectory(1)
-    inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
-    inp.target_position, inp.target_velocity, inp.target_acceleration = [curve.length], [0.0], [0.0]
+    otg, inp, profile, done = _ruckig()
+    inp.target_position = [curve.length]
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = [s_dot], [s_ddot], [s_dddot]
-    inp.duration_discretization = DurationDiscretization.Discrete      # ends on a control cycle
     result = otg.calculate(inp, profile)
-    if result not in (Result.Working, Result.Finished):
+    if result not in done:
         raise RuntimeError(f"Ruckig could not time a curve of {curve.length:.3f} rad: {result}")
     n = max(1, int(round(profile.duration / SAMPLE_DT)))
     s, sd, sdd = profile_states(profile, np.arange(n + 1) * SAMPLE_DT)

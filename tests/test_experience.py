@@ -136,7 +136,7 @@ def test_a_straight_move_seeds_its_far_end_with_the_stored_configuration_and_sti
     grasp_q, X_grasp = approach[-1], scene.tcp_pose(approach[-1])
     X_pregrasp = scene.tcp_pose(approach[0])
     scene.set_objects(poses)
-    path = lower._straight(scene, grasp_q, X_grasp, X_pregrasp, near=[scene.home])
+    path, _ = lower._straight(scene, grasp_q, X_grasp, X_pregrasp, near=[scene.home])
     assert path is not None and lower._follows_line(scene, path, X_grasp, X_pregrasp)
     assert np.max(np.abs(path[-1] - approach[0])) < 0.05
 
