@@ -138,6 +138,10 @@ def _straight(scene: PlanningScene, q_a, X_a, X_b, near=(), middle=()):
             path.append(q_k)
         if len(path) == len(poses) and all(_follows_line(scene, path[k - 1:k + 1], poses[k - 1], poses[k])
                                            for k in range(1, len(path))):
+            if pieces == 1:
+                if scene.path_free_dense(path):
+                    return path, [Curve(path)]
+                continue
             curves = free_curves(scene, path_curves(path))
             if curves is not None:
                 return path, curves

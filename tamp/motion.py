@@ -94,7 +94,7 @@ def free_curves(scene: PlanningScene, curves: list[Curve], segments_checked: boo
             continue
         if not segments_checked and not scene.path_free_dense(list(curve.points)):
             return None
-        out += [Curve(curve.points[k:k + 2]) for k in range(len(curve.points) - 1)]
+        out += [curve] if curve.straight else [Curve(curve.points[k:k + 2]) for k in range(len(curve.points) - 1)]
     return out
 
 
