@@ -124,21 +124,13 @@ def plan(start_path: str | Path, goal_path: str | Path, options: PlanOptions | N
             log("setting up the simulation ...")
             # Which camera took the start image (the checks look with it): before the closed loop, which
             # observes from the first action; after the open loop's execution otherwise.
-            looking = []
-            def look() -> None:
-                """Start telling the camera apart on the camera's thread, once: the open loop calls this after its
-                executor forked its export worker, and executes meanwhile (the physics lets go of the GIL)."""
-                if not looking:
-                    looking.append(_CAMERA.submit(_camera_view_here, run, start, report.start_state["state"],
-                                                  options.seed))
             def find_view() -> str:
-                look()
-                with timings.phase("view_s"):       # the wait for it
-                    return looking[0].result()
+                with timings.phase("view_s"):
+                    return _camera_view(run, start, report.start_state["state"], options.seed)
             view = find_view() if options.closed_loop else None
             with timings.phase("execute_s"):
                 episode = _closed_loop(report, run, found, view, options, repairs, log) if options.closed_loop \
-                    else _open_loop(report, run, found, options, log, look)
+                    else _open_loop(report, run, found, options, log)
             view = view or find_view()
             with timings.phase("final_check_s"):
                 _verify(report, run, episode, view, options, timings)
@@ -293,10 +285,8 @@ def _executor(run: Run, start_state: str, options: PlanOptions, log):
     return Executor(run.task, start_state, Path(options.out), html=options.html, log=log, robot=options.robot)
 
 
-def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log,
-               started=lambda: None) -> Episode | None:
-    """The paths in turn until one reaches the goal (a fault-free run only: with faults one episode);
-    `started()` is called once an executor is made."""
+def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log) -> Episode | None:
+    """The paths in turn until one reaches the goal (a fault-free run only: with faults one episode)."""
     from tamp.execute import check_sequence
     from scenes.rules import BadState
     start_state, goal_state = report.start_state["state"], report.goal_state["state"]
@@ -312,9 +302,7 @@ def _open_loop(report: PlanReport, run: Run, found, options: PlanOptions, log,
             report.paths_tried.append({**tried, "ok": False, "why": f"by the task rules: {illegal}"})
             log(f"path {k + 1}: refused by the task rules: {illegal}")
             continue
-        executor = _executor(run, start_state, options, log)
-        started()
-        episode = run_episode(executor, FixedSequence(acts),
+        episode = run_episode(_executor(run, start_state, options, log), FixedSequence(acts),
                               rng=np.random.default_rng(options.seed), disturbances=options.disturbances,
                               stop=StopRule(at_failure=True))
         reached = episode.execution.final_state == goal_state
@@ -381,10 +369,13 @@ def _verify(report: PlanReport, run: Run, episode: Episode | None, view: str, op
 VIEW_PROBES = 3             # renders a view of the start node's state, to tell which camera took the start image
 
 
-def _camera_view_here(run: Run, start: Observation, state: str, seed: int) -> str:
+def _camera_view(run: Run, start: Observation, state: str, seed: int) -> str:
     """Which of the task's cameras took the start image, from its pixels: the view whose renders of the
-    start node's believed state (fresh factors) look most like it.  The checks then look with it.  On the
-    camera's thread (`_CAMERA`), where its renderer lives."""
+    start node's believed state (fresh factors) look most like it.  The checks then look with it."""
+    return _CAMERA.submit(_camera_view_here, run, start, state, seed).result()
+
+
+def _camera_view_here(run: Run, start: Observation, state: str, seed: int) -> str:
     from learning.nodes import signature, signature_distances
     _renderer(run.task)         # made here, where the final check renders too, even with only one view
     views = get_task(run.task).views
