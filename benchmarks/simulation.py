@@ -141,7 +141,8 @@ def _versus(args) -> int:
     from tamp.execute import planning_scene
     from tamp.lower import lower_action
     from tamp.scene import poses_for_state
-    from tamp.simulate import Simulation, placement_error_m
+    from tamp.asleep import sleeping_objects
+    from tamp.simulate import SLEEP_MARGIN_M, Simulation, placement_error_m
     from tamp.timing import build_trajectory
     print("| task | physics | transitions | success | real-time factor | placement error median mm | max mm |")
     print("|---|---|---|---|---|---|---|")
@@ -171,10 +172,11 @@ def _versus(args) -> int:
                 bar.update(1)
                 if not motion.ok:
                     break
+                asleep = sleeping_objects(scene, motion, poses, SLEEP_MARGIN_M)
                 for i in ((0, 1) if done % 2 else (1, 0)):
                     sims[i].reset(poses, q)
                     t0 = time.perf_counter()
-                    outcome = sims[i].run(motion.trajectory)
+                    outcome = sims[i].run(motion.trajectory, asleep)
                     wall[i].append(time.perf_counter() - t0)
                     sim_s[i] += outcome.sim_time_s
                     ok[i] += outcome.state == want

@@ -25,7 +25,8 @@ from tamp.episode import FixedSequence, run_episode
 from tamp.export import BackgroundExport
 from tamp.lower import ActionMotion, lower_action
 from tamp.scene import PlanningScene, cell_pose, poses_for_state
-from tamp.simulate import Faults, Simulation, placement_error_m
+from tamp.asleep import sleeping_objects
+from tamp.simulate import SLEEP_MARGIN_M, Faults, Simulation, placement_error_m
 from tamp.timing import build_trajectory
 
 
@@ -159,7 +160,8 @@ class Executor:
             want = self.rules.apply(self.state, action)
         r.actions.append(action)
         t0 = time.perf_counter()
-        motion: ActionMotion = lower_action(self.scene, self.sim.read().poses(), action, self.q_start, home)
+        poses = self.sim.read().poses()
+        motion: ActionMotion = lower_action(self.scene, poses, action, self.q_start, home)
         r.timings["lowering_s"] += time.perf_counter() - t0
         r.motions.append(motion)
         n = len(r.actions)
@@ -174,7 +176,7 @@ class Executor:
         if slip:
             self.faults.open_early_s = SLIP_OPEN_AFTER_S
         try:
-            outcome = self.sim.run(motion.trajectory)
+            outcome = self.sim.run(motion.trajectory, sleeping_objects(self.scene, motion, poses, SLEEP_MARGIN_M))
         finally:
             self.faults.open_early_s = saved
         r.timings["simulation_s"] += time.perf_counter() - t0

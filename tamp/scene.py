@@ -222,6 +222,24 @@ class PlanningScene:
         return (np.append(bodies, self._hand_in_chain), np.concatenate([corners, corners_H[None]]),
                 np.append(roles, _PADDED.index("hand")))
 
+    def box_clearances(self, qs, points, held: tuple[int, object] | None = None) -> np.ndarray:
+        """How far each of `points` (n, 3) lies outside the nearest bounding box of the arm's bodies (and, with
+        `held` (index, X_HO), of the held object) at each of `qs`: (configurations, n), 0 inside one."""
+        bodies, corners, _ = self._boxes_for(held)
+        X = body_poses(self._chain, qs, bodies)                              # (m, b, 4, 4)
+        lo, hi = corners.min(axis=1), corners.max(axis=1)                    # axis-aligned in their bodies' frames
+        offset = np.asarray(points, float)[None, None] - X[:, :, None, :3, 3]         # (m, b, n, 3)
+        local = np.einsum("mbij,mbni->mbnj", X[..., :3, :3], offset)
+        outside = local - np.clip(local, lo[None, :, None], hi[None, :, None])
+        return np.linalg.norm(outside, axis=3).min(axis=1)
+
+    def object_sphere(self, pose: ObjectPose) -> tuple[np.ndarray, float]:
+        """The centre (world) and radius of a sphere around the bounding box of the object at `pose`."""
+        corners = self._held_boxes[pose.index]          # the held copy's: the object's shape, in its frame
+        centre = (corners.min(axis=0) + corners.max(axis=0)) / 2
+        X = pose.transform().GetAsMatrix4()
+        return X[:3, :3] @ centre + X[:3, 3], float(np.linalg.norm(corners.max(axis=0) - centre))
+
     def box_gaps(self) -> np.ndarray:
         """How far each box (`_boxes`: the arm's bodies', then a held object's) may move between two checked
         configurations: GAP_PER_PADDING times the padding it keeps from the environment now."""

@@ -20,6 +20,12 @@ from tamp.scene import ObjectPose, cell_pose
 from tamp.timing import Trajectory
 
 SETTLE_S = 0.3              # simulated after each action before the verdict
+# An object the planned motion keeps this far from (every body of the arm, what it carries, the moved object where
+# it stands) sleeps through the action: held where it stands, out of contact with the scenery (its contact with a
+# support costs most of the physics: a shelf action simulated 1.7x faster with only the moved object in the world).
+# It still meets the arm and the moved object, so what strays that far (tracking lag, slip) moves it, and the
+# verdict sees it.
+SLEEP_MARGIN_M = 0.03
 TOPPLED_DEG = 20.0          # an object leaning more than this has toppled
 FELL_Z_M = -0.02            # an object this far below the table top has fallen off it
 RECORD_PERIOD_S = 0.04      # meshcat replay frame period (25 frames/s)
@@ -68,6 +74,8 @@ class Simulation:
         self.world = build_world(task, robot="simulated", light_rig_count=0, clutter=False, distractors=False,
                                  friction=self.faults.friction)
         builder.AddSystem(self.world.diagram)
+        self._lifts = builder.AddSystem(_spatial_forces_source())     # what holds a sleeping object up
+        builder.Connect(self._lifts.get_output_port(), self.world.diagram.GetInputPort("plant_applied_spatial_force"))
         self.commanded = SampledCommand(8)      # what the arm and fingers track (arm q, finger)
         builder.AddSystem(self.commanded.system)
         panda_name = self.world.plant.GetModelInstanceName(self.world.panda)
@@ -84,6 +92,7 @@ class Simulation:
         self._fresh = self.context.Clone()      # as built: what reset() starts from
         self.plant = self.world.plant
         self.plant_context = self.plant.GetMyMutableContextFromRoot(self.context)
+        self._scene_graph_context = self.world.scene_graph.GetMyMutableContextFromRoot(self.context)
 
     # --- set-up and stepping ------------------------------------------------
     def reset(self, poses: list[ObjectPose], q_arm) -> None:
@@ -108,10 +117,58 @@ class Simulation:
                     g[trajectory.t >= t_event + self.faults.open_early_s] = FINGER_OPEN
         return g
 
-    def run(self, trajectory: Trajectory) -> SimulationResult:
-        """Track `trajectory` from the current time, settle, and read the objects back."""
-        t0 = self.context.get_time()
+    def run(self, trajectory: Trajectory, asleep: tuple[int, ...] = ()) -> SimulationResult:
+        """Track `trajectory` from the current time, settle, and read the objects back; the objects `asleep`
+        (indices: ones the motion keeps SLEEP_MARGIN_M from, `sleeping_objects`) sleep meanwhile."""
         wall = time.perf_counter()
+        filters = self._sleep(asleep)
+        try:
+            result = self._run(trajectory)
+        finally:
+            self._wake(filters)
+        result.wall_s = time.perf_counter() - wall
+        return result
+
+    def _sleep(self, asleep) -> list:
+        """Hold each of `asleep` up against gravity where it stands, at rest, out of contact with the scenery and
+        with each other (not with the arm or the other objects); the collision filters to remove after."""
+        from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+        from pydrake.multibody.math import SpatialForce
+        from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+        if not asleep:
+            return []
+        plant, context = self.plant, self.plant_context
+        lifts = []
+        for index in asleep:
+            body = self.world.objects[index]
+            plant.SetFreeBodySpatialVelocity(context, body, _zero_velocity())
+            lift = ExternallyAppliedSpatialForce()
+            lift.body_index = body.index()
+            lift.p_BoBq_B = body.CalcCenterOfMassInBodyFrame(context)
+            lift.F_Bq_W = SpatialForce(np.zeros(3), -body.get_mass(context) * plant.gravity_field().gravity_vector())
+            lifts.append(lift)
+        self._lifts.set_forces(self.context, lifts)
+        sleeping = [g for index in asleep for g in plant.GetCollisionGeometriesForBody(self.world.objects[index])]
+        awake = {g for body in [*(plant.get_body(b) for b in plant.GetBodyIndices(self.world.panda)),
+                                *(o for k, o in enumerate(self.world.objects) if k not in asleep)]
+                 for g in plant.GetCollisionGeometriesForBody(body)}
+        inspector = self.world.scene_graph.model_inspector()
+        scenery = [g for g in inspector.GetAllGeometryIds() if inspector.GetProximityProperties(g) is not None
+                   and g not in awake]            # the static world, and the sleeping objects themselves
+        manager = self.world.scene_graph.collision_filter_manager(self._scene_graph_context)
+        return [manager.ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(sleeping),
+                                                                                   GeometrySet(scenery)))]
+
+    def _wake(self, filters) -> None:
+        if not filters:
+            return
+        manager = self.world.scene_graph.collision_filter_manager(self._scene_graph_context)
+        for filter_id in filters:
+            manager.RemoveDeclaration(filter_id)
+        self._lifts.set_forces(self.context, [])
+
+    def _run(self, trajectory: Trajectory) -> SimulationResult:
+        t0 = self.context.get_time()
         g = self._gripper_command(trajectory)
         g_dot = np.gradient(g, trajectory.t) if len(g) > 1 else np.zeros_like(g)
         samples = np.vstack([trajectory.q.T, g[None, :]])
@@ -130,7 +187,6 @@ class Simulation:
                     when.setdefault(reading.index, name)
         result = self.read(when)
         result.sim_time_s = trajectory.duration + SETTLE_S
-        result.wall_s = time.perf_counter() - wall
         return result
 
     # --- reading back --------------------------------------------------------
@@ -223,6 +279,32 @@ def _lost(reading: ObjectReading) -> str:
     if reading.xyz[2] < FELL_Z_M:
         return f"fell off the table (z = {reading.xyz[2]:.2f} m)"
     return ""
+
+
+def _spatial_forces_source():
+    """A system whose output, the plant's applied spatial forces, is an abstract parameter of its context (set by
+    `Simulation._sleep`; none as built), so the physics reads it from the cache, not from Python, at each step."""
+    from pydrake.common.cpp_param import List
+    from pydrake.common.value import Value
+    from pydrake.multibody.plant import ExternallyAppliedSpatialForce_
+    from pydrake.systems.framework import AbstractParameterIndex, LeafSystem
+
+    class SpatialForces(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            none = Value[List[ExternallyAppliedSpatialForce_[float]]]([])
+            self.forces = self.DeclareAbstractParameter(none)
+            self.DeclareAbstractOutputPort("forces", none.Clone, self._output,
+                                           prerequisites_of_calc={
+                                               self.abstract_parameter_ticket(AbstractParameterIndex(self.forces))})
+
+        def _output(self, context, output):
+            output.set_value(context.get_abstract_parameter(self.forces).get_value())
+
+        def set_forces(self, root_context, forces) -> None:
+            self.GetMyMutableContextFromRoot(root_context).get_mutable_abstract_parameter(self.forces).set_value(forces)
+
+    return SpatialForces()
 
 
 def _zero_velocity():

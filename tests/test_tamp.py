@@ -599,3 +599,61 @@ def test_a_reset_simulation_forgets_what_it_ran_before():
     before = ends(first)
     ends(other)
     assert np.array_equal(ends(first), before)
+
+
+def test_the_objects_a_motion_keeps_clear_of_sleep_and_stand_exactly_where_they_stood():
+    """Taking the shelf's bowl from table slot 0 to shelf slot 4 keeps the arm far from the mug and the jar (slots 2
+    and 3) but not from the pot beside the bowl: the far two sleep, held still out of contact with the scenery,
+    and the action ends as the rules say."""
+    from tamp.asleep import sleeping_objects
+    from tamp.simulate import SLEEP_MARGIN_M, Simulation
+    task = "shelf_arrangement"
+    scene, sim = planning_scene(task), Simulation(task)
+    poses = poses_for_state(task, "11110000")
+    motion = lower_action(scene, poses, Action(0, 4), scene.home)
+    assert motion.ok, motion.reason
+    asleep = sleeping_objects(scene, motion, poses, SLEEP_MARGIN_M)
+    standing = {p.index: p for p in poses}
+    assert motion.object_index not in asleep and asleep and len(asleep) < len(poses) - 1, asleep
+    sim.reset(poses, scene.home)
+    outcome = sim.run(motion.trajectory, asleep)
+    assert outcome.state == "01111000", outcome.problems
+    for reading in outcome.readings:
+        if reading.index in asleep:
+            assert np.allclose(reading.xyz, standing[reading.index].xyz, atol=1e-9)
+
+
+def test_a_sleeping_object_still_meets_the_arm_and_a_stacks_boxes_wake_together():
+    """An object where the moved one is set down is not one `sleeping_objects` lets sleep, and put to sleep there
+    anyway it is still pushed away (it meets the arm and the moved object, and is held up against its own weight
+    only); and a box stacked on or against an awake box stays awake."""
+    from tamp.asleep import sleeping_objects
+    from tamp.scene import ObjectPose
+    from tamp.simulate import SLEEP_MARGIN_M, Simulation
+    task = "box_manipulation"
+    state, actions = CASES[task]
+    scene, sim = planning_scene(task), Simulation(task)
+    poses = poses_for_state(task, state)
+    motion = lower_action(scene, poses, actions[0], scene.home)
+    assert motion.ok, motion.reason
+    # another object standing where the moved one is set down
+    other = next(p for p in poses if p.index != motion.object_index)
+    there = motion.place_pose.xyz
+    in_the_way = [p if p.index != other.index else ObjectPose(p.index, there, p.yaw) for p in poses]
+    assert other.index not in sleeping_objects(scene, motion, in_the_way, SLEEP_MARGIN_M)
+    sim.reset(in_the_way, scene.home)
+    pushed = next(r for r in sim.run(motion.trajectory, (other.index,)).readings if r.index == other.index)
+    assert np.linalg.norm(np.subtract(pushed.xyz, there)) > 0.01
+    # box stacking: whatever stands on or against an awake box keeps it awake
+    task = "box_stacking"
+    scene = planning_scene(task)
+    rules = get_task(task)
+    for state in rules.states():
+        poses = poses_for_state(task, state)
+        for action in rules.legal_actions(state)[:2]:
+            motion = lower_action(scene, poses, action, scene.home)
+            asleep = set(sleeping_objects(scene, motion, poses, SLEEP_MARGIN_M)) if motion.ok else set()
+            for a in poses:
+                for b in poses:
+                    touching = a.index != b.index and np.linalg.norm(np.subtract(a.xyz, b.xyz)) < 0.07
+                    assert not (touching and (a.index in asleep) != (b.index in asleep)), (state, action, asleep)
