@@ -233,12 +233,18 @@ class PlanningScene:
         outside = local - np.clip(local, lo[None, :, None], hi[None, :, None])
         return np.linalg.norm(outside, axis=3).min(axis=1)
 
-    def object_sphere(self, pose: ObjectPose) -> tuple[np.ndarray, float]:
-        """The centre (world) and radius of a sphere around the bounding box of the object at `pose`."""
+    def object_spheres(self, pose: ObjectPose, count: int = 3) -> tuple[np.ndarray, float]:
+        """The centres (world, (count, 3)) and the radius of `count` equal spheres, stacked along its height, that
+        together cover the bounding box of the object at `pose` (one sphere around a tall object's box reaches
+        far beyond its sides)."""
         corners = self._held_boxes[pose.index]          # the held copy's: the object's shape, in its frame
-        centre = (corners.min(axis=0) + corners.max(axis=0)) / 2
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        half = (hi - lo) / 2
+        slab = half[2] / count
+        centres = np.tile((lo + hi) / 2, (count, 1))
+        centres[:, 2] = lo[2] + slab * (2 * np.arange(count) + 1)
         X = pose.transform().GetAsMatrix4()
-        return X[:3, :3] @ centre + X[:3, 3], float(np.linalg.norm(corners.max(axis=0) - centre))
+        return centres @ X[:3, :3].T + X[:3, 3], float(np.linalg.norm([half[0], half[1], slab]))
 
     def box_gaps(self) -> np.ndarray:
         """How far each box (`_boxes`: the arm's bodies', then a held object's) may move between two checked
