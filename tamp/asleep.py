@@ -12,16 +12,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from tamp.grasps import grasps_for
-from tamp.scene import TCP_IN_HAND, ObjectPose, PlanningScene
+from tamp.lower import ActionMotion
+from tamp.scene import ObjectPose, PlanningScene
 
 SAMPLE_STEP = 5             # trajectory samples (1 kHz) between two configurations tested
 
 
-def sleeping_objects(scene: PlanningScene, motion, poses: list[ObjectPose], margin_m: float) -> tuple[int, ...]:
-    """The indices of the objects of `poses`, other than the one `motion` (tamp.lower.ActionMotion) moves, that
+def sleeping_objects(scene: PlanningScene, motion: ActionMotion, poses: list[ObjectPose],
+                     margin_m: float) -> tuple[int, ...]:
+    """The indices of the objects of `poses`, other than the one `motion` moves, that
     its trajectory keeps more than `margin_m` from; () when it moves none."""
-    from pydrake.math import RigidTransform
     trajectory = motion.trajectory
     if not motion.ok or trajectory is None:
         return ()
@@ -33,8 +33,7 @@ def sleeping_objects(scene: PlanningScene, motion, poses: list[ObjectPose], marg
     covers = [[scene.object_spheres(p, count) for p in resting] for count in (1, 3)]
     times = {name: (begin, end) for name, begin, end in trajectory.segments}
     carried = (trajectory.t >= times["close"][1]) & (trajectory.t <= times["open"][0])
-    grasp = next(g for g in grasps_for(scene.task, motion.object_index) if g.name == motion.grasp)
-    held = (motion.object_index, RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse())
+    held = motion.held(scene.task)
     samples = [(trajectory.q[::SAMPLE_STEP][carried[::SAMPLE_STEP] == holding], held if holding else None)
                for holding in (False, True)]
 

@@ -67,10 +67,9 @@ class _Program:
     (InverseKinematics, its constraints and cost through pybind) took ~0.2 ms of a ~0.5 ms quick solve."""
 
     def __init__(self, scene: PlanningScene):
-        self.ik = _build(scene, None)
-        self.prog = self.ik.prog()
-        self.q = self.ik.q()
-        self.position, self.orientation, self.cost = self.ik.position, None, self.ik.cost
+        self.ik, self.position, self.cost = _build(scene, None)
+        self.prog, self.q = self.ik.prog(), self.ik.q()
+        self.orientation = None
 
     def aim(self, scene: PlanningScene, X_WT, seed) -> None:
         from pydrake.math import RotationMatrix
@@ -92,15 +91,15 @@ _programs: "weakref.WeakKeyDictionary[PlanningScene, _Program]" = weakref.WeakKe
 def _build(scene: PlanningScene, distance_context, X_WT=None, seed=None):
     """The IK program: the TCP's position within POSITION_TOL_M and its orientation within ORIENTATION_TOL_RAD of
     X_WT (unset without it), the robot's range, a minimum distance with `distance_context`, and a quadratic cost
-    towards `seed` (zeros without it); the bindings `position` and `cost` hang on the returned object."""
+    towards `seed` (zeros without it): (InverseKinematics, its position constraint's binding, its cost's)."""
     from pydrake.math import RotationMatrix
     from pydrake.multibody.inverse_kinematics import InverseKinematics, MinimumDistanceLowerBoundConstraint
     plant, hand = scene.arm_plant, scene.arm_hand
     ik = InverseKinematics(plant, scene.arm_context, with_joint_limits=False)
     ik.prog().AddBoundingBoxConstraint(scene.lower, scene.upper, ik.q())     # the robot's range, with its margin
     p = np.zeros(3) if X_WT is None else X_WT.translation()
-    ik.position = ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(),
-                                           p - POSITION_TOL_M, p + POSITION_TOL_M)
+    position = ik.AddPositionConstraint(hand.body_frame(), TCP_IN_HAND, plant.world_frame(),
+                                        p - POSITION_TOL_M, p + POSITION_TOL_M)
     # The TCP frame is the hand frame shifted along its z: same orientation.
     if X_WT is not None:
         ik.AddOrientationConstraint(hand.body_frame(), RotationMatrix(), plant.world_frame(), X_WT.rotation(),
@@ -109,9 +108,9 @@ def _build(scene: PlanningScene, distance_context, X_WT=None, seed=None):
         ik.prog().AddConstraint(MinimumDistanceLowerBoundConstraint(scene.checker, IK_DISTANCE_M, distance_context),
                                 scene.full_variables(ik.prog(), ik.q()))
     seed = np.zeros(plant.num_positions()) if seed is None else seed
-    ik.cost = ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
+    cost = ik.prog().AddQuadraticErrorCost(np.eye(len(seed)), seed, ik.q())
     ik.prog().SetInitialGuess(ik.q(), seed)
-    return ik
+    return ik, position, cost
 
 
 @lru_cache(maxsize=1)
@@ -132,7 +131,7 @@ def _solve(scene: PlanningScene, X_WT, seed, distance_context, quick: bool = Fal
         program.aim(scene, X_WT, seed)
         prog, q = program.prog, program.q
     else:
-        ik = _build(scene, distance_context, X_WT, seed)
+        ik, _, _ = _build(scene, distance_context, X_WT, seed)
         prog, q = ik.prog(), ik.q()
     slsqp, options, snopt = _solvers()
     result = slsqp.Solve(prog, seed, options) if quick else snopt.Solve(prog, None, None)

@@ -56,6 +56,17 @@ class ActionMotion:
     def duration_s(self) -> float:
         return self.trajectory.duration if self.trajectory is not None else 0.0
 
+    def held(self, task: str) -> tuple[int, object]:
+        """(object index, X_HO) of what the hand carries: `PlanningScene.set_objects`' `held` while it carries."""
+        grasp = next(g for g in grasps_for(task, self.object_index) if g.name == self.grasp)
+        return self.object_index, object_in_hand(grasp)
+
+
+def object_in_hand(grasp: Grasp):
+    """X_HO: where the object sits in the hand frame while `grasp` holds it (the pad centre at the grasp's frame)."""
+    from pydrake.math import RigidTransform
+    return RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse()
+
 
 def object_in_cell(task: str, poses: list[ObjectPose], cell: int) -> ObjectPose | None:
     for pose in poses:
@@ -173,8 +184,7 @@ def _try_grasp(scene: PlanningScene, poses, target: ObjectPose, grasp: Grasp, pl
     up = np.array([0.0, 0.0, 1.0])
     X_grasp = target.transform() @ grasp.X_OT
     X_place = place.transform() @ grasp.X_OT
-    X_HO = RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse()
-    held = (target.index, X_HO)
+    held = (target.index, object_in_hand(grasp))
     X = {
         "pregrasp": _shifted(X_grasp, -u_pick * d_pick),
         "grasp": X_grasp,

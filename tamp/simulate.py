@@ -121,22 +121,23 @@ class Simulation:
         """Track `trajectory` from the current time, settle, and read the objects back; the objects `asleep`
         (indices: ones the motion keeps SLEEP_MARGIN_M from, `sleeping_objects`) sleep meanwhile."""
         wall = time.perf_counter()
-        filters = self._sleep(asleep)
+        asleep_filter = self._sleep(asleep)
         try:
             result = self._run(trajectory)
         finally:
-            self._wake(filters)
+            self._wake(asleep_filter)
         result.wall_s = time.perf_counter() - wall
         return result
 
-    def _sleep(self, asleep) -> list:
+    def _sleep(self, asleep):
         """Hold each of `asleep` up against gravity where it stands, at rest, out of contact with the scenery and
-        with each other (not with the arm or the other objects); the collision filters to remove after."""
+        with each other (not with the arm or the other objects); the collision filter to remove after (None: none
+        sleeps)."""
         from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
         from pydrake.multibody.math import SpatialForce
         from pydrake.multibody.plant import ExternallyAppliedSpatialForce
         if not asleep:
-            return []
+            return None
         plant, context = self.plant, self.plant_context
         lifts = []
         for index in asleep:
@@ -156,15 +157,13 @@ class Simulation:
         scenery = [g for g in inspector.GetAllGeometryIds() if inspector.GetProximityProperties(g) is not None
                    and g not in awake]            # the static world, and the sleeping objects themselves
         manager = self.world.scene_graph.collision_filter_manager(self._scene_graph_context)
-        return [manager.ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(sleeping),
-                                                                                   GeometrySet(scenery)))]
+        return manager.ApplyTransient(CollisionFilterDeclaration().ExcludeBetween(GeometrySet(sleeping),
+                                                                                  GeometrySet(scenery)))
 
-    def _wake(self, filters) -> None:
-        if not filters:
+    def _wake(self, asleep_filter) -> None:
+        if asleep_filter is None:
             return
-        manager = self.world.scene_graph.collision_filter_manager(self._scene_graph_context)
-        for filter_id in filters:
-            manager.RemoveDeclaration(filter_id)
+        self.world.scene_graph.collision_filter_manager(self._scene_graph_context).RemoveDeclaration(asleep_filter)
         self._lifts.set_forces(self.context, [])
 
     def _run(self, trajectory: Trajectory) -> SimulationResult:

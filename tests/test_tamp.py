@@ -57,11 +57,7 @@ def test_executed_paths_are_collision_free_on_a_dense_recheck(executions, task):
     poses = poses_for_state(task, CASES[task][0])
     others = [p for p in poses if p.index != motion.object_index]
     place = motion.place_pose
-    from pydrake.math import RigidTransform
-    from tamp.grasps import grasps_for
-    from tamp.scene import TCP_IN_HAND
-    grasp = next(g for g in grasps_for(task, motion.object_index) if g.name == motion.grasp)
-    held = (motion.object_index, RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse())
+    held = motion.held(task)
     models = {"all": (poses, None), "others": (others, None), "held": (others, held), "placed": (others + [place], None)}
     moves = [s for s in motion.segments if s[2] is not None]
     assert {s[0] for s in moves} >= {"to_pregrasp", "approach", "transfer", "to_home"}
@@ -505,19 +501,16 @@ def test_objects_as_bodies_check_what_their_shapes_added_to_the_checker_did(task
     """The scene places objects (standing, and held under the hand) by q; a checker given their shapes the old
     way (on the world where they stand, on the hand when held) must agree on every configuration, colliding or
     free, near a real grasp and carry, in each of lowering's collision models and at the transfer's padding."""
-    from pydrake.math import RigidTransform
     from pydrake.planning import SceneGraphCollisionChecker
     from scenes.shapes import shape_parts
     from scenes.world import build_world
-    from tamp.grasps import grasps_for
-    from tamp.scene import FINGER_PADDING_M, TCP_IN_HAND
+    from tamp.scene import FINGER_PADDING_M
     state, actions = CASES[task]
     scene = PlanningScene(task)
     poses = poses_for_state(task, state)
     motion = lower_action(scene, poses, actions[0], scene.home)
     assert motion.ok
-    grasp = next(g for g in grasps_for(task, motion.object_index) if g.name == motion.grasp)
-    held = (motion.object_index, RigidTransform(TCP_IN_HAND) @ grasp.X_OT.inverse())
+    held = motion.held(task)
     others = [p for p in poses if p.index != motion.object_index]
     models = {"all": (poses, None), "others": (others, None), "held": (others, held),
               "placed": (others + [motion.place_pose], None)}
